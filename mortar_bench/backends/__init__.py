@@ -1,0 +1,22 @@
+"""Simulator adapters and the registry that finds them by name."""
+from mortar_bench.backends.base import HAND_DOWN, Backend, SimulationError
+from mortar_bench.backends.registry import (
+    ENTRY_POINT_GROUP,
+    BackendEntry,
+    BackendNotInstalledError,
+    backend_entries,
+    get_backend,
+    register_backend,
+)
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "HAND_DOWN",
+    "Backend",
+    "BackendEntry",
+    "BackendNotInstalledError",
+    "SimulationError",
+    "backend_entries",
+    "get_backend",
+    "register_backend",
+]

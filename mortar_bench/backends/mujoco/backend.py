@@ -1,0 +1,151 @@
+"""MuJoCo adapter: the shipped primitive Panda with joint position servos driven by
+differential IK, task objects compiled from the task spec."""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from mortar_bench.backends.base import HAND_DOWN, Backend, SimulationError
+from mortar_bench.backends.mujoco.control import ORIENTATION_GAIN, dls_step, orientation_error
+from mortar_bench.backends.mujoco.scene import build_scene
+from mortar_bench.tasks.spec import READY_JOINTS, BodyState, Command, InitialState, SimState, TaskSpec
+
+ARM_DOF = 7
+#: the arm servos' kv/kp (450/4500, 350/3500, 200/2000 in panda.xml)
+SERVO_LAG = 0.1
+_IK_ITERATIONS = 200
+
+
+class MujocoBackend(Backend):
+    name = "mujoco"
+
+    def __init__(self, task: TaskSpec) -> None:
+        super().__init__(task)
+        scene = build_scene(task)
+        self.model = scene.model
+        self.data = mujoco.MjData(self.model)
+        self.substeps = scene.physics_substeps
+        m = self.model
+        self._tcp = m.site("tcp").id
+        self._q_rest = np.array(READY_JOINTS)
+        self._q_low, self._q_high = m.jnt_range[:ARM_DOF, 0].copy(), m.jnt_range[:ARM_DOF, 1].copy()
+        self._finger_qpos = [m.jnt_qposadr[m.joint(f"finger_joint{i}").id] for i in (1, 2)]
+        self._bodies = {o.name: m.body(o.name).id for o in task.objects}
+        self._free_qpos = {o.name: m.jnt_qposadr[m.body_jntadr[self._bodies[o.name]]]
+                           for o in task.objects if m.body_jntnum[self._bodies[o.name]] == 1}
+        self._free_qvel = {n: m.jnt_dofadr[m.body_jntadr[self._bodies[n]]] for n in self._free_qpos}
+        self._mocap = {o.name: m.body_mocapid[self._bodies[o.name]] for o in task.objects
+                       if m.body_mocapid[self._bodies[o.name]] >= 0}
+        self._grasps = [m.equality(f"grasp_{o.name}").id for o in task.objects if o.attachment == "grasp"]
+        self._jacp = np.zeros((3, m.nv))
+        self._jacr = np.zeros((3, m.nv))
+        self._jac = np.zeros((6, ARM_DOF))
+        self._vel6 = np.zeros(6)
+        self._low = np.array(task.workspace_low)
+        self._high = np.array(task.workspace_high)
+        self._target = np.zeros(3)
+        self._ik_cache: dict[tuple[float, ...], np.ndarray] = {}
+
+    # -- kinematics -------------------------------------------------------------------
+    def _jacobian(self) -> np.ndarray:
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self._tcp)
+        self._jac[:3] = self._jacp[:, :ARM_DOF]
+        self._jac[3:] = self._jacr[:, :ARM_DOF]
+        return self._jac
+
+    def _pose_error(self, target: np.ndarray) -> np.ndarray:
+        d = self.data
+        rot = d.site_xmat[self._tcp].reshape(3, 3)
+        return np.concatenate([target - d.site_xpos[self._tcp], ORIENTATION_GAIN * orientation_error(rot, HAND_DOWN)])
+
+    def _solve_ik(self, tcp: np.ndarray) -> np.ndarray:
+        """Arm joints putting the TCP at ``tcp`` with the hand down (cached per target)."""
+        key = tuple(np.round(tcp, 9))
+        if key not in self._ik_cache:
+            d = self.data
+            d.qpos[:ARM_DOF] = self._q_rest
+            for _ in range(_IK_ITERATIONS):
+                mujoco.mj_kinematics(self.model, d)
+                mujoco.mj_comPos(self.model, d)
+                err = self._pose_error(tcp)
+                err[3:] /= ORIENTATION_GAIN
+                if np.linalg.norm(err) < 1e-5:
+                    break
+                # no null-space pull here: the ready pose seeds the solve instead
+                dq, _ = dls_step(self._jacobian(), err, d.qpos[:ARM_DOF], d.qpos[:ARM_DOF])
+                d.qpos[:ARM_DOF] = np.clip(d.qpos[:ARM_DOF] + dq, self._q_low, self._q_high)
+            else:
+                raise ValueError(f"TCP start {tcp} is unreachable with the hand pointing down (error {np.linalg.norm(err):.3g})")
+            self._ik_cache[key] = d.qpos[:ARM_DOF].copy()
+        return self._ik_cache[key]
+
+    # -- Backend interface -------------------------------------------------------------
+    def reset(self, initial: InitialState) -> SimState:
+        m, d = self.model, self.data
+        q_arm = self._solve_ik(np.asarray(initial.tcp_pos))
+        mujoco.mj_resetData(m, d)
+        d.qpos[:ARM_DOF] = q_arm
+        half = self.task.closed_finger_width() / 2
+        for adr in self._finger_qpos:
+            d.qpos[adr] = half
+        d.ctrl[:ARM_DOF] = q_arm
+        d.ctrl[ARM_DOF:ARM_DOF + 2] = half
+        mujoco.mj_kinematics(m, d)
+        tcp = d.site_xpos[self._tcp].copy()
+        for obj in self.task.objects:
+            if obj.attachment == "grasp":
+                pos = tcp + np.asarray(obj.held_offset)
+            elif obj.attachment == "rigid":
+                continue
+            else:
+                pos = np.asarray(initial.object_pos[obj.name])
+            if obj.name in self._mocap:
+                d.mocap_pos[self._mocap[obj.name]] = pos
+            else:
+                adr = self._free_qpos[obj.name]
+                d.qpos[adr:adr + 3] = pos
+                d.qpos[adr + 3:adr + 7] = (1.0, 0.0, 0.0, 0.0)
+                vel = initial.object_vel.get(obj.name)
+                if vel is not None:
+                    d.qvel[self._free_qvel[obj.name]:self._free_qvel[obj.name] + 3] = vel
+        d.eq_active[self._grasps] = 1
+        self._target = tcp
+        mujoco.mj_forward(m, d)
+        return self.read()
+
+    def apply(self, command: Command) -> None:
+        d = self.data
+        velocity = np.asarray(command.tcp_velocity)
+        self._target = np.clip(self._target + velocity * self.task.dt, self._low, self._high)
+        jac = self._jacobian()
+        q = d.qpos[:ARM_DOF]
+        dq, pinv = dls_step(jac, self._pose_error(self._target), q, self._q_rest)
+        feedforward = pinv[:, :3] @ velocity * SERVO_LAG
+        d.ctrl[:ARM_DOF] = np.clip(q + dq + feedforward, self._q_low, self._q_high)
+        d.ctrl[ARM_DOF:ARM_DOF + 2] = command.finger_width / 2
+        if command.release and self._grasps:
+            d.eq_active[self._grasps] = 0
+
+    def advance(self) -> None:
+        m, d = self.model, self.data
+        warnings_before = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        mujoco.mj_step(m, d, nstep=self.substeps)
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number != warnings_before or not np.all(np.isfinite(d.qpos)):
+            raise SimulationError(f"MuJoCo rejected the accelerations at t = {d.time:.3f} s (unstable simulation)")
+        # mj_step leaves kinematics one substep old; refresh so reads match qpos/qvel.
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+
+    def read(self) -> SimState:
+        m, d = self.model, self.data
+        vel = self._vel6
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._tcp, vel, 0)
+        tcp_vel = vel[3:].copy()
+        bodies = {}
+        for name, bid in self._bodies.items():
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, bid, vel, 0)
+            bodies[name] = BodyState(d.xpos[bid].copy(), d.xquat[bid].copy(), vel[3:].copy())
+        width = float(d.qpos[self._finger_qpos[0]] + d.qpos[self._finger_qpos[1]])
+        return SimState(time=float(d.time), tcp_pos=d.site_xpos[self._tcp].copy(), tcp_vel=tcp_vel,
+                        finger_width=width, bodies=bodies)

@@ -1,0 +1,124 @@
+"""The gymnasium environment: a task realised by a backend, scored by STL."""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from mortar_bench.backends import Backend, SimulationError, get_backend
+from mortar_bench.tasks import UnknownNameError, get_task
+from mortar_bench.tasks.spec import FINGER_OPEN_WIDTH, Command, SimState, TaskSpec
+from mortar_bench.tasks.stl import robustness
+
+#: a free object this far below the table has fallen through it
+FLOOR_TOLERANCE = -0.05
+
+
+class MortarEnv(gym.Env):
+    """``task x backend``. Episodes last ``task.horizon`` steps and end by truncation; the
+    only termination is a simulation error. ``info`` holds the step's STL signals and
+    reward terms, and at the last step the trajectory's robustness under every spec.
+
+    ``spec`` picks the specification that decides ``info["is_success"]``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, task: str | TaskSpec, backend: str = "mujoco", spec: str = "standard", **backend_options: Any):
+        self.task = get_task(task) if isinstance(task, str) else task
+        if spec not in self.task.specs:
+            raise UnknownNameError(
+                f"task {self.task.name!r} has no {spec!r} spec; choose one of: {', '.join(self.task.specs)}"
+            )
+        self.spec_name = spec
+        self.backend_name = backend
+        self.backend: Backend = get_backend(backend)(self.task, **backend_options)
+        self.observation_space = gym.spaces.Box(-5.0, 5.0, (self.task.obs_dim,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (self.task.action_dim,), np.float32)
+        self._closed_width = self.task.closed_finger_width()
+        self._state: SimState | None = None
+        self._signals: dict[str, list[float]] = {}
+        self._steps = 0
+        self._fingers_open = False
+        self._released = False
+        self._obs = np.zeros(self.task.obs_dim, np.float32)
+
+    # -- gymnasium API ----------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        initial = self.task.sample_initial(self.np_random)
+        self._state = self.backend.reset(initial)
+        self._steps = 0
+        self._fingers_open = False
+        self._released = False
+        self._signals = {k: [v] for k, v in self.task.signals(self._state).items()}
+        self._obs = self.task.observe(self._state)
+        return self._obs.copy(), {"stl_signals": {k: v[0] for k, v in self._signals.items()}}
+
+    def step(self, action):
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        if self._steps >= self.task.horizon:
+            raise RuntimeError(f"the episode is over after {self.task.horizon} steps; call reset()")
+        action = self._validated(action)
+        self._fingers_open = self.task.fingers_open(self._state) or (self.task.finger_rule_latches and self._fingers_open)
+        self._released = self._released or self._fingers_open
+        command = Command(
+            tcp_velocity=action.astype(float) * self.task.max_speed,
+            finger_width=FINGER_OPEN_WIDTH if self._fingers_open else self._closed_width,
+            release=self._released,
+        )
+        info: dict[str, Any] = {}
+        try:
+            self.backend.apply(command)
+            self.backend.advance()
+            state = self.backend.read()
+            self._check_sane(state)
+        except SimulationError as err:
+            self._steps += 1
+            info.update(sim_error=str(err), robustness={k: float("-inf") for k in self.task.specs}, is_success=False)
+            return self._obs.copy(), 0.0, True, False, info
+        self._state = state
+        self._steps += 1
+        self._obs = self.task.observe(state)
+        terms = self.task.reward(state)
+        signals = self.task.signals(state)
+        for k, v in signals.items():
+            self._signals[k].append(v)
+        info["stl_signals"] = signals
+        info["reward_terms"] = terms
+        truncated = self._steps >= self.task.horizon
+        if truncated:
+            info["robustness"] = self.trajectory_robustness()
+            info["is_success"] = info["robustness"][self.spec_name] > 0
+        return self._obs.copy(), float(sum(terms.values())), False, truncated, info
+
+    # -- helpers ----------------------------------------------------------------------
+    def trajectory_robustness(self) -> dict[str, float]:
+        """Robustness of the trajectory so far under each of the task's specs."""
+        return {name: robustness(f, self._signals, self.task.control_hz) for name, f in self.task.specs.items()}
+
+    def _validated(self, action) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or inf: {a}")
+        return np.clip(a, -1.0, 1.0)
+
+    def _check_sane(self, state: SimState) -> None:
+        for name, body in state.bodies.items():
+            if not (np.all(np.isfinite(body.pos)) and np.all(np.isfinite(body.linvel))):
+                raise SimulationError(f"object {name!r} has a non-finite state at t = {state.time:.3f} s")
+            if body.pos[2] < FLOOR_TOLERANCE:
+                raise SimulationError(f"object {name!r} fell through the floor (z = {body.pos[2]:.3f} m)")
+        if not np.all(np.isfinite(state.tcp_pos)):
+            raise SimulationError(f"the TCP state is non-finite at t = {state.time:.3f} s")
+
+    @property
+    def sim_time(self) -> float:
+        return 0.0 if self._state is None else self._state.time
+
+    def close(self) -> None:
+        self.backend.close()
