@@ -1,6 +1,7 @@
 """The gymnasium environment: a task realised by a backend, scored by STL."""
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -109,11 +110,11 @@ class MortarEnv(gym.Env):
 
     def _check_sane(self, state: SimState) -> None:
         for name, body in state.bodies.items():
-            if not (np.all(np.isfinite(body.pos)) and np.all(np.isfinite(body.linvel))):
+            if not math.isfinite(body.pos.sum() + body.linvel.sum()):
                 raise SimulationError(f"object {name!r} has a non-finite state at t = {state.time:.3f} s")
             if body.pos[2] < FLOOR_TOLERANCE:
                 raise SimulationError(f"object {name!r} fell through the floor (z = {body.pos[2]:.3f} m)")
-        if not np.all(np.isfinite(state.tcp_pos)):
+        if not math.isfinite(state.tcp_pos.sum()):
             raise SimulationError(f"the TCP state is non-finite at t = {state.time:.3f} s")
 
     @property

@@ -1,0 +1,109 @@
+"""``mortar-bench``: list what is installed, run controllers on tasks."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Sequence
+
+from mortar_bench import __version__
+from mortar_bench.backends import BackendNotInstalledError, backend_entries
+from mortar_bench.policies.base import POLICY_KINDS
+from mortar_bench.tasks import TASKS, UnknownNameError
+from mortar_bench.tasks.stl import describe
+
+EXIT_USAGE = 2
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    tasks = [
+        {
+            "name": t.name,
+            "gymnasium_id": f"mortar_bench/{t.env_id}",
+            "description": t.description,
+            "action_dim": t.action_dim,
+            "obs_dim": t.obs_dim,
+            "specs": {name: describe(f) for name, f in t.specs.items()},
+        }
+        for t in TASKS.values()
+    ]
+    backends = [
+        {"name": e.name, "installed": e.installed, "missing": list(e.missing),
+         "install": f"pip install 'mortar-bench[{e.extra}]'" if e.extra else None, "source": e.source}
+        for e in backend_entries().values()
+    ]
+    if args.json:
+        print(json.dumps({"tasks": tasks, "backends": backends}, ensure_ascii=False))
+        return 0
+    print("Tasks")
+    for t in tasks:
+        print(f"  {t['name']:<13} {t['gymnasium_id']:<29} obs {t['obs_dim']:>2}  action {t['action_dim']}")
+        for spec, text in t["specs"].items():
+            print(f"  {'':<13} {spec:<9} {text}")
+    print("Backends")
+    for b in backends:
+        status = "installed" if b["installed"] else f"missing {', '.join(b['missing'])} ({b['install']})"
+        print(f"  {b['name']:<13} {status}  [{b['source']}]")
+    return 0
+
+
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    from mortar_bench.env import MortarEnv
+    from mortar_bench.policies import make_policy
+    from mortar_bench.rollout import summarise, timed_rollout
+
+    if args.episodes < 1:
+        raise UnknownNameError(f"--episodes must be at least 1, got {args.episodes}")
+    env = MortarEnv(args.task, backend=args.backend)
+    policy = make_policy(args.policy, env.task, seed=args.seed)
+    episodes, steps_per_second = timed_rollout(env, policy, args.episodes, args.seed, progress=sys.stderr.isatty())
+    env.close()
+    summary = summarise(episodes)
+    report = {
+        "backend": args.backend, "task": args.task, "policy": args.policy, "episodes": args.episodes,
+        "seed": args.seed, "steps_per_second": steps_per_second, "specs": summary,
+    }
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    print(f"{args.policy} policy on {args.task} ({args.backend}), {args.episodes} episodes from seed {args.seed}")
+    print(f"{'spec':<9} {'success':>8} {'rob mean':>9} {'rob min':>9} {'rob max':>9} {'sim errors':>10}")
+    for spec, s in summary.items():
+        fmt = lambda v: f"{v:9.4f}" if v is not None else f"{'-':>9}"  # noqa: E731
+        print(f"{spec:<9} {s['success_rate']:8.2f} {fmt(s['robustness_mean'])} {fmt(s['robustness_min'])} "
+              f"{fmt(s['robustness_max'])} {s['sim_errors']:10d}")
+    print(f"{steps_per_second:.0f} control steps/s")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mortar-bench", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"mortar-bench {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("list", help="tasks with their STL specs, backends with their install status")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser("rollout", help="run a controller for seeded episodes; print success and robustness")
+    p.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
+    p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
+    p.add_argument("--policy", default="scripted", help=f"one of: {', '.join(POLICY_KINDS)} (default: scripted)")
+    p.add_argument("--episodes", type=int, default=10, help="number of episodes (default: 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+    p.set_defaults(func=_cmd_rollout)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (UnknownNameError, BackendNotInstalledError) as err:
+        print(f"mortar-bench: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""Run a policy for seeded episodes and summarise the STL outcome."""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from mortar_bench.env import MortarEnv
+from mortar_bench.policies import Policy
+
+
+@dataclass(frozen=True)
+class Episode:
+    seed: int
+    robustness: dict[str, float]  # -inf for every spec after a simulation error
+    sim_error: str | None
+    steps: int
+
+
+def run_episodes(env: MortarEnv, policy: Policy, episodes: int, seed: int = 0, progress: bool = False) -> list[Episode]:
+    """Episode ``i`` resets with seed ``seed + i`` so any single episode can be replayed."""
+    results = []
+    for i in tqdm(range(episodes), desc=f"{env.task.name}@{env.backend_name}", unit="ep", disable=not progress, leave=False):
+        obs, _ = env.reset(seed=seed + i)
+        steps = 0
+        while True:
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+            steps += 1
+            if terminated or truncated:
+                break
+        results.append(Episode(seed + i, info["robustness"], info.get("sim_error"), steps))
+    return results
+
+
+def summarise(episodes: list[Episode]) -> dict[str, dict[str, float | int | None]]:
+    """Per spec: success rate (robustness > 0) and robustness statistics over episodes
+    that did not end in a simulation error (those count as failures)."""
+    out: dict[str, dict[str, float | int | None]] = {}
+    for spec in episodes[0].robustness:
+        values = np.array([e.robustness[spec] for e in episodes])
+        finite = values[np.isfinite(values)]
+        stat = (lambda f: float(f(finite))) if finite.size else (lambda f: None)
+        out[spec] = {
+            "success_rate": float(np.mean(values > 0)),
+            "robustness_mean": stat(np.mean),
+            "robustness_std": stat(np.std),
+            "robustness_min": stat(np.min),
+            "robustness_max": stat(np.max),
+            "episodes": len(episodes),
+            "sim_errors": int(np.sum(~np.isfinite(values))),
+        }
+    return out
+
+
+def timed_rollout(env: MortarEnv, policy: Policy, episodes: int, seed: int, progress: bool) -> tuple[list[Episode], float]:
+    start = time.perf_counter()
+    results = run_episodes(env, policy, episodes, seed, progress)
+    elapsed = time.perf_counter() - start
+    steps = sum(e.steps for e in results)
+    return results, (steps / elapsed if elapsed > 0 else math.inf)

@@ -1,0 +1,98 @@
+"""The contract every backend adapter must meet, run for every installed backend x task.
+
+A third-party adapter runs it against itself with ``pytest --pyargs`` (see the README)."""
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from mortar_bench.policies import make_policy
+from mortar_bench.rollout import run_episodes, summarise
+from mortar_bench.tasks import TASKS
+
+SCRIPTED_EPISODES = 50
+RANDOM_EPISODES = 10
+
+
+def test_check_env_passes(make_env, task):
+    env = make_env(task)
+    check_env(env, skip_render_check=True)
+
+
+def test_spaces_are_the_tasks(make_env, task):
+    env = make_env(task)
+    spec = TASKS[task]
+    assert env.observation_space == gym.spaces.Box(-5.0, 5.0, (spec.obs_dim,), np.float32)
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+
+def test_reset_places_objects_from_the_declared_ranges(make_env, task):
+    env = make_env(task)
+    spec = TASKS[task]
+    for seed in range(10):
+        env.reset(seed=seed)
+        state = env.backend.read()
+        for name, r in spec.object_ranges.items():
+            assert r.contains(state.bodies[name].pos, tol=2e-3), (name, state.bodies[name].pos)
+        np.testing.assert_allclose(state.tcp_pos, spec.tcp_start.centre, atol=2e-3)
+        for obj in spec.objects:
+            if obj.attachment != "none":
+                np.testing.assert_allclose(state.bodies[obj.name].pos, state.tcp_pos + obj.held_offset, atol=2e-3)
+
+
+def test_horizon_is_five_simulated_seconds_and_ends_by_truncation(make_env, task):
+    env = make_env(task)
+    env.reset(seed=0)
+    zero = np.zeros(3, np.float32)
+    for step in range(1, 301):
+        _, reward, terminated, truncated, info = env.step(zero)
+        assert not terminated
+        assert np.isfinite(reward)
+        assert truncated == (step == 300)
+        assert set(info["stl_signals"]) >= {"d"}
+    assert env.sim_time == pytest.approx(5.0, abs=1e-6)
+    assert set(info["robustness"]) == set(TASKS[task].specs)
+    assert isinstance(info["is_success"], bool)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(zero)
+
+
+def test_same_seed_same_trajectory(make_env, task):
+    env = make_env(task)
+    policy = make_policy("random", TASKS[task], seed=3)
+    actions = [policy(None) for _ in range(120)]
+
+    def trajectory():
+        obs, _ = env.reset(seed=11)
+        out = [obs]
+        for a in actions:
+            out.append(env.step(a)[0])
+        return np.array(out)
+
+    np.testing.assert_array_equal(trajectory(), trajectory())
+
+
+def test_bad_actions(make_env, task):
+    env = make_env(task)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(4))
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        env.step(np.array([np.inf, 0.0, 0.0]))
+    # finite out-of-range actions are clipped to the Box, exactly as declared
+    env.reset(seed=1)
+    big = [env.step(np.array([5.0, -3.0, 2.0]))[0] for _ in range(5)]
+    env.reset(seed=1)
+    clipped = [env.step(np.array([1.0, -1.0, 1.0]))[0] for _ in range(5)]
+    np.testing.assert_array_equal(big, clipped)
+
+
+def test_scripted_controller_solves_the_task_and_random_does_not(make_env, task):
+    env = make_env(task)
+    scripted = summarise(run_episodes(env, make_policy("scripted", env.task), SCRIPTED_EPISODES, seed=0))
+    random = summarise(run_episodes(env, make_policy("random", env.task, seed=0), RANDOM_EPISODES, seed=1000))
+    assert scripted["standard"]["success_rate"] >= 0.9, scripted
+    assert scripted["standard"]["sim_errors"] == 0
+    assert random["standard"]["success_rate"] <= scripted["standard"]["success_rate"] - 0.3, random

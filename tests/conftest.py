@@ -1,0 +1,32 @@
+import pytest
+
+from mortar_bench.backends import backend_entries
+from mortar_bench.tasks import TASKS
+
+INSTALLED_BACKENDS = [name for name, e in backend_entries().items() if e.installed and e.source == "builtin"]
+
+
+def pytest_generate_tests(metafunc):
+    """``backend`` and ``task`` arguments run over every installed backend and every task."""
+    if "backend" in metafunc.fixturenames:
+        metafunc.parametrize("backend", INSTALLED_BACKENDS)
+    explicit = any(m.name == "parametrize" and "task" in m.args[0] for m in metafunc.definition.iter_markers())
+    if "task" in metafunc.fixturenames and not explicit:
+        metafunc.parametrize("task", list(TASKS))
+
+
+@pytest.fixture
+def make_env(backend):
+    """Factory for environments on the parametrised backend, closed after the test."""
+    import mortar_bench
+
+    envs = []
+
+    def factory(task, **kwargs):
+        env = mortar_bench.make(task, backend=backend, **kwargs)
+        envs.append(env)
+        return env
+
+    yield factory
+    for env in envs:
+        env.close()
