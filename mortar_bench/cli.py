@@ -52,8 +52,6 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     from mortar_bench.policies import make_policy
     from mortar_bench.rollout import summarise, timed_rollout
 
-    if args.episodes < 1:
-        raise UnknownNameError(f"--episodes must be at least 1, got {args.episodes}")
     env = MortarEnv(args.task, backend=args.backend)
     policy = make_policy(args.policy, env.task, seed=args.seed)
     episodes, steps_per_second = timed_rollout(env, policy, args.episodes, args.seed, progress=sys.stderr.isatty())
@@ -76,6 +74,13 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mortar-bench", description=__doc__)
     parser.add_argument("--version", action="version", version=f"mortar-bench {__version__}")
@@ -89,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
     p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
     p.add_argument("--policy", default="scripted", help=f"one of: {', '.join(POLICY_KINDS)} (default: scripted)")
-    p.add_argument("--episodes", type=int, default=10, help="number of episodes (default: 10)")
+    p.add_argument("--episodes", type=_positive_int, default=10, help="number of episodes (default: 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
     p.set_defaults(func=_cmd_rollout)

@@ -1,0 +1,43 @@
+# Two entry points for a fresh machine with Python 3.11 (see README):
+#   make demo   set up .venv and run the main job on the default backend (MuJoCo)
+#   make test   set up .venv and run the test suite
+PYTHON ?= python3.11
+VENV   := .venv
+BIN    := $(VENV)/bin
+TASKS  := point_reach cube_stack peg_in_hole ball_balance ball_catch
+
+.PHONY: setup demo test bench results clean
+
+$(BIN)/mortar-bench: pyproject.toml
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mortar-bench needs Python 3.11 (set PYTHON=...)"; exit 2; }
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e ".[mujoco,dev]"
+	@touch $@
+
+setup: $(BIN)/mortar-bench
+
+demo: setup
+	$(BIN)/mortar-bench rollout --backend mujoco --task cube_stack --policy scripted --episodes 20
+
+test: setup
+	$(BIN)/python -m pytest
+
+# Speed figures for the README: env.step vs raw physics, measured in one run.
+bench: setup
+	@mkdir -p results/benchmarks
+	$(BIN)/python -m pytest tests/benchmarks --benchmark-only -rxX -s \
+	    --benchmark-json=results/benchmarks/mujoco_step.json.tmp
+	mv results/benchmarks/mujoco_step.json.tmp results/benchmarks/mujoco_step.json
+
+# Scripted and random controllers, 50 seeded episodes per task, one JSON file each.
+results: setup
+	@mkdir -p results/rollouts
+	@for task in $(TASKS); do for policy in scripted random; do \
+	    out=results/rollouts/mujoco_$${task}_$${policy}.json; \
+	    $(BIN)/mortar-bench rollout --backend mujoco --task $$task --policy $$policy --episodes 50 --json > $$out.tmp \
+	      && mv $$out.tmp $$out && echo "wrote $$out" || { rm -f $$out.tmp; exit 1; }; \
+	done; done
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .benchmarks

@@ -1,0 +1,54 @@
+"""The command line as a user meets it: exit codes, JSON purity, clear errors."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from mortar_bench.cli import main
+from mortar_bench.tasks import TASKS
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "mortar_bench.cli", *args], capture_output=True, text=True)
+
+
+def test_list_json_has_every_task_and_backend(capsys):
+    assert main(["list", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [t["name"] for t in data["tasks"]] == list(TASKS)
+    assert {"name": "mujoco", "installed": True}.items() <= data["backends"][0].items()
+    peg = next(t for t in data["tasks"] if t["name"] == "peg_in_hole")
+    assert peg["specs"] == {"standard": "□[4s, 5s] (d <= 0.12)"}
+
+
+def test_rollout_json_is_one_object_and_nothing_else():
+    proc = run("rollout", "--task", "point_reach", "--episodes", "2", "--json")
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert report["episodes"] == 2 and report["policy"] == "scripted"
+    assert set(report["specs"]) == {"standard", "strict"}
+    assert report["specs"]["standard"]["success_rate"] == 1.0
+    assert proc.stderr == ""
+
+
+def test_rollout_table():
+    proc = run("rollout", "--task", "ball_catch", "--episodes", "1", "--policy", "random")
+    assert proc.returncode == 0
+    assert "standard" in proc.stdout and "control steps/s" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["rollout", "--task", "stacking"], "unknown task 'stacking'; choose one of: point_reach"),
+        (["rollout", "--task", "cube_stack", "--backend", "isaac"], "unknown backend 'isaac'; installed backends: mujoco"),
+        (["rollout", "--task", "cube_stack", "--policy", "ppo"], "unknown policy 'ppo'; choose one of: scripted, random"),
+        (["rollout", "--task", "cube_stack", "--episodes", "0"], "argument --episodes: must be at least 1"),
+    ],
+)
+def test_bad_names_exit_2_with_the_choices_and_no_traceback(args, message):
+    proc = run(*args)
+    assert proc.returncode == 2
+    assert message in proc.stderr
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
