@@ -76,3 +76,16 @@ def test_step_before_reset_is_an_error():
     env = mortar_bench.make("point_reach")
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(3))
+
+
+def test_two_fresh_environments_with_one_seed_agree():
+    actions = np.random.default_rng(5).uniform(-1, 1, (60, 3))
+
+    def run():
+        env = mortar_bench.make("peg_in_hole")
+        obs = [env.reset(seed=21)[0]]
+        obs += [env.step(a)[0] for a in actions]
+        env.close()
+        return np.array(obs)
+
+    np.testing.assert_array_equal(run(), run())
