@@ -75,14 +75,15 @@ class MortarEnv(gym.Env):
             self.backend.apply(command)
             self.backend.advance()
             state = self.backend.read()
-            self._check_sane(state)
+            obs = self.task.observe(state)
+            self._check_sane(state, obs)
         except SimulationError as err:
             self._steps += 1
             info.update(sim_error=str(err), robustness={k: float("-inf") for k in self.task.specs}, is_success=False)
             return self._obs.copy(), 0.0, True, False, info
         self._state = state
         self._steps += 1
-        self._obs = self.task.observe(state)
+        self._obs = obs
         terms = self.task.reward(state)
         signals = self.task.signals(state)
         for k, v in signals.items():
@@ -104,18 +105,19 @@ class MortarEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(a.sum()):  # inf - inf is NaN, so the sum catches all
             raise ValueError(f"action contains NaN or inf: {a}")
-        return np.clip(a, -1.0, 1.0)
+        return np.minimum(np.maximum(a, -1.0), 1.0)
 
-    def _check_sane(self, state: SimState) -> None:
+    @staticmethod
+    def _check_sane(state: SimState, obs: np.ndarray) -> None:
+        """Raise for a state no simulator should produce; ``obs`` covers every quantity
+        the task reads, so one finiteness check over it suffices."""
+        if not math.isfinite(obs.sum()):
+            raise SimulationError(f"non-finite simulator state at t = {state.time:.3f} s")
         for name, body in state.bodies.items():
-            if not math.isfinite(body.pos.sum() + body.linvel.sum()):
-                raise SimulationError(f"object {name!r} has a non-finite state at t = {state.time:.3f} s")
             if body.pos[2] < FLOOR_TOLERANCE:
                 raise SimulationError(f"object {name!r} fell through the floor (z = {body.pos[2]:.3f} m)")
-        if not math.isfinite(state.tcp_pos.sum()):
-            raise SimulationError(f"the TCP state is non-finite at t = {state.time:.3f} s")
 
     @property
     def sim_time(self) -> float:

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 
 from mortar_bench.backends.base import HAND_DOWN, Backend, SimulationError
-from mortar_bench.backends.mujoco.control import ORIENTATION_GAIN, dls_step, orientation_error
+from mortar_bench.backends.mujoco.control import NULL_SPACE_GAIN, ORIENTATION_GAIN, dls_step, orientation_error
 from mortar_bench.backends.mujoco.scene import build_scene
 from mortar_bench.tasks.spec import READY_JOINTS, BodyState, Command, InitialState, SimState, TaskSpec
 
@@ -41,6 +41,7 @@ class MujocoBackend(Backend):
         self._jacr = np.zeros((3, m.nv))
         self._jac = np.zeros((6, ARM_DOF))
         self._vel6 = np.zeros(6)
+        self._err = np.zeros(6)
         self._low = np.array(task.workspace_low)
         self._high = np.array(task.workspace_high)
         self._target = np.zeros(3)
@@ -54,9 +55,10 @@ class MujocoBackend(Backend):
         return self._jac
 
     def _pose_error(self, target: np.ndarray) -> np.ndarray:
-        d = self.data
-        rot = d.site_xmat[self._tcp].reshape(3, 3)
-        return np.concatenate([target - d.site_xpos[self._tcp], ORIENTATION_GAIN * orientation_error(rot, HAND_DOWN)])
+        d, err = self.data, self._err
+        err[:3] = target - d.site_xpos[self._tcp]
+        err[3:] = ORIENTATION_GAIN * orientation_error(d.site_xmat[self._tcp].reshape(3, 3), HAND_DOWN)
+        return err
 
     def _solve_ik(self, tcp: np.ndarray) -> np.ndarray:
         """Arm joints putting the TCP at ``tcp`` with the hand down (cached per target)."""
@@ -72,7 +74,7 @@ class MujocoBackend(Backend):
                 if np.linalg.norm(err) < 1e-5:
                     break
                 # no null-space pull here: the ready pose seeds the solve instead
-                dq, _ = dls_step(self._jacobian(), err, d.qpos[:ARM_DOF], d.qpos[:ARM_DOF])
+                dq = dls_step(self._jacobian(), err, np.zeros(ARM_DOF))
                 d.qpos[:ARM_DOF] = np.clip(d.qpos[:ARM_DOF] + dq, self._q_low, self._q_high)
             else:
                 raise ValueError(f"TCP start {tcp} is unreachable with the hand pointing down (error {np.linalg.norm(err):.3g})")
@@ -117,11 +119,12 @@ class MujocoBackend(Backend):
         d = self.data
         velocity = np.asarray(command.tcp_velocity)
         self._target = np.clip(self._target + velocity * self.task.dt, self._low, self._high)
-        jac = self._jacobian()
         q = d.qpos[:ARM_DOF]
-        dq, pinv = dls_step(jac, self._pose_error(self._target), q, self._q_rest)
-        feedforward = pinv[:, :3] @ velocity * SERVO_LAG
-        d.ctrl[:ARM_DOF] = np.clip(q + dq + feedforward, self._q_low, self._q_high)
+        # the servo-lag feed-forward rides in the task error: J⁺ is linear
+        error = self._pose_error(self._target)
+        error[:3] += SERVO_LAG * velocity
+        dq = dls_step(self._jacobian(), error, NULL_SPACE_GAIN * (self._q_rest - q))
+        d.ctrl[:ARM_DOF] = np.minimum(np.maximum(q + dq, self._q_low), self._q_high)
         d.ctrl[ARM_DOF:ARM_DOF + 2] = command.finger_width / 2
         if command.release and self._grasps:
             d.eq_active[self._grasps] = 0
