@@ -25,10 +25,6 @@ class Predicate:
         if self.op not in ("<=", ">="):
             raise ValueError(f"predicate operator must be '<=' or '>=', got {self.op!r}")
 
-    def margin(self, value: np.ndarray | float) -> np.ndarray | float:
-        """Pointwise robustness of the predicate (positive = satisfied)."""
-        return self.threshold - value if self.op == "<=" else value - self.threshold
-
 
 @dataclass(frozen=True)
 class And:
@@ -58,14 +54,6 @@ def signals_of(formula: Formula) -> tuple[str, ...]:
     if isinstance(formula, And):
         return tuple(sorted(set(signals_of(formula.left)) | set(signals_of(formula.right))))
     return signals_of(formula.child)
-
-
-def predicates_of(formula: Formula) -> tuple[Predicate, ...]:
-    if isinstance(formula, Predicate):
-        return (formula,)
-    if isinstance(formula, And):
-        return predicates_of(formula.left) + predicates_of(formula.right)
-    return predicates_of(formula.child)
 
 
 def describe(formula: Formula) -> str:
