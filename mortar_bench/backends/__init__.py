@@ -1,5 +1,5 @@
 """Simulator adapters and the registry that finds them by name."""
-from mortar_bench.backends.base import HAND_DOWN, Backend, SimulationError
+from mortar_bench.backends.base import Backend, SimulationError
 from mortar_bench.backends.registry import (
     ENTRY_POINT_GROUP,
     BackendEntry,
@@ -11,7 +11,6 @@ from mortar_bench.backends.registry import (
 
 __all__ = [
     "ENTRY_POINT_GROUP",
-    "HAND_DOWN",
     "Backend",
     "BackendEntry",
     "BackendNotInstalledError",

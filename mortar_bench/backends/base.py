@@ -12,13 +12,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
-import numpy as np
-
 from mortar_bench.tasks.spec import Command, InitialState, SimState, TaskSpec
-
-#: The orientation every task holds: hand pointing down, fingers closing along world y.
-#: Columns are the hand's x, y, z axes in the base frame (a half turn about x).
-HAND_DOWN = np.diag([1.0, -1.0, -1.0])
 
 
 class SimulationError(RuntimeError):

@@ -54,6 +54,7 @@ class BackendNotInstalledError(ImportError):
 
 BUILTIN_BACKENDS: tuple[BackendEntry, ...] = (
     BackendEntry("mujoco", "mortar_bench.backends.mujoco:MujocoBackend", ("mujoco",), "mujoco"),
+    BackendEntry("pybullet", "mortar_bench.backends.pybullet:PybulletBackend", ("pybullet",), "pybullet"),
 )
 
 _registered: dict[str, BackendEntry] = {}

@@ -18,8 +18,6 @@ Attachment = Literal["none", "rigid", "grasp"]
 CONTROL_HZ = 60
 HORIZON = 300
 
-#: Franka Panda "ready" pose: the IK seed and the null-space posture of every task.
-READY_JOINTS = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
 FINGER_OPEN_WIDTH = 0.08
 
 

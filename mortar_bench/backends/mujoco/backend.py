@@ -5,12 +5,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from mortar_bench.backends.base import HAND_DOWN, Backend, SimulationError
+from mortar_bench.backends.base import Backend, SimulationError
 from mortar_bench.backends.mujoco.control import NULL_SPACE_GAIN, ORIENTATION_GAIN, dls_step, orientation_error
 from mortar_bench.backends.mujoco.scene import build_scene
-from mortar_bench.tasks.spec import READY_JOINTS, BodyState, Command, InitialState, SimState, TaskSpec
+from mortar_bench.backends.panda import ARM_DOF, HAND_DOWN, READY_JOINTS
+from mortar_bench.tasks.spec import BodyState, Command, InitialState, SimState, TaskSpec
 
-ARM_DOF = 7
 #: the arm servos' kv/kp (450/4500, 350/3500, 200/2000 in panda.xml)
 SERVO_LAG = 0.1
 _IK_ITERATIONS = 200
@@ -27,7 +27,7 @@ class MujocoBackend(Backend):
         self.substeps = scene.physics_substeps
         m = self.model
         self._tcp = m.site("tcp").id
-        self._q_rest = np.array(READY_JOINTS)
+        self._q_rest = READY_JOINTS.copy()
         self._q_low, self._q_high = m.jnt_range[:ARM_DOF, 0].copy(), m.jnt_range[:ARM_DOF, 1].copy()
         self._finger_qpos = [m.jnt_qposadr[m.joint(f"finger_joint{i}").id] for i in (1, 2)]
         self._bodies = {o.name: m.body(o.name).id for o in task.objects}

@@ -5,15 +5,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
-import numpy as np
 
-from mortar_bench.backends.base import HAND_DOWN
+from mortar_bench.backends.panda import WORLD_IN_HAND_WXYZ, held_pose_in_hand
 from mortar_bench.tasks.spec import ObjectSpec, TaskSpec
 
 PANDA_XML = Path(__file__).with_name("assets") / "panda.xml"
-TCP_IN_HAND = np.array([0.0, 0.0, 0.1034])
-#: quaternion (w, x, y, z) of a world-aligned frame seen from the downward hand
-WORLD_IN_HAND = np.array([0.0, 1.0, 0.0, 0.0])
 
 _SHAPES = {
     "box": mujoco.mjtGeom.mjGEOM_BOX,
@@ -26,11 +22,6 @@ _SHAPES = {
 class Scene:
     model: mujoco.MjModel
     physics_substeps: int
-
-
-def held_pose_in_hand(obj: ObjectSpec) -> np.ndarray:
-    """Position in the hand frame of an object held ``held_offset`` (world axes) from the TCP."""
-    return TCP_IN_HAND + HAND_DOWN.T @ np.asarray(obj.held_offset)
 
 
 def _add_geoms(body: mujoco.MjsBody, obj: ObjectSpec) -> None:
@@ -57,7 +48,7 @@ def build_scene(task: TaskSpec) -> Scene:
     hand = spec.body("hand")
     for obj in task.objects:
         if obj.attachment == "rigid":
-            body = hand.add_body(name=obj.name, pos=held_pose_in_hand(obj).tolist(), quat=WORLD_IN_HAND.tolist())
+            body = hand.add_body(name=obj.name, pos=held_pose_in_hand(obj).tolist(), quat=WORLD_IN_HAND_WXYZ.tolist())
             body.gravcomp = 1.0
         elif obj.kind in ("fixed", "marker"):
             body = spec.worldbody.add_body(name=obj.name, mocap=True)
@@ -70,7 +61,7 @@ def build_scene(task: TaskSpec) -> Scene:
             spec.add_equality(
                 name=f"grasp_{obj.name}", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
                 name1="hand", name2=obj.name,
-                data=[0.0, 0.0, 0.0, *relpos, *WORLD_IN_HAND, 1.0],
+                data=[0.0, 0.0, 0.0, *relpos, *WORLD_IN_HAND_WXYZ, 1.0],
             )
     model = spec.compile()
     substeps = task.dt / model.opt.timestep

@@ -1,0 +1,174 @@
+"""PyBullet adapter: pybullet_data's Panda under PyBullet's own IK and position motors,
+task objects built from the task spec; one DIRECT physics client per environment."""
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+
+from mortar_bench.backends.base import Backend, SimulationError
+from mortar_bench.backends.panda import (
+    ARM_DOF, HAND_DOWN, JOINT_HIGH, JOINT_LOW, READY_JOINTS, TCP_IN_HAND, WORLD_IN_HAND_WXYZ, hand_target,
+    held_pose_in_hand,
+)
+from mortar_bench.backends.pybullet.scene import FINGER_JOINTS, HAND_LINK, PHYSICS_DT, new_world
+from mortar_bench.tasks.spec import BodyState, Command, InitialState, SimState, TaskSpec
+
+#: hand pointing down as a PyBullet quaternion (x, y, z, w): a half turn about x
+HAND_DOWN_XYZW = (1.0, 0.0, 0.0, 0.0)
+ARM_FORCES = [87.0] * 4 + [12.0] * 3
+FINGER_FORCE = 40.0
+#: motor position gain and IK iterations per control step, tuned together for tracking:
+#: a 0.5 m/s diagonal move stays within 6 mm of its target (0.1 and 5 lag by 5 cm)
+POSITION_GAIN = 0.3
+IK_ITERATIONS = 20
+_ARM = list(range(ARM_DOF))
+
+
+def _wxyz(q_xyzw) -> np.ndarray:
+    return np.array([q_xyzw[3], q_xyzw[0], q_xyzw[1], q_xyzw[2]])
+
+
+class PybulletBackend(Backend):
+    name = "pybullet"
+
+    def __init__(self, task: TaskSpec) -> None:
+        super().__init__(task)
+        self.client, self.robot, self.objects, self.substeps = new_world(task)
+        c = self.client
+        hand_com = pb.getDynamicsInfo(self.robot, HAND_LINK, physicsClientId=c)[3]
+        self._hand_com = np.asarray(hand_com)
+        self._grasps: dict[str, int] = {}
+        self._low, self._high = np.array(task.workspace_low), np.array(task.workspace_high)
+        self._ranges = (JOINT_HIGH - JOINT_LOW).tolist()
+        self._target = np.zeros(3)
+        self._physics_steps = 0
+        self._ik_cache: dict[tuple[float, ...], np.ndarray] = {}
+        for obj in task.objects:
+            if obj.attachment == "rigid":
+                self._attach(obj.name)
+        self._saved = pb.saveState(physicsClientId=c)
+
+    # -- helpers ------------------------------------------------------------------------
+    def _attach(self, name: str) -> int:
+        """Fix an object to the hand at its held pose (frames relative to the COM frames)."""
+        obj = self.objects[name]
+        constraint = pb.createConstraint(
+            self.robot, HAND_LINK, obj.body, -1, pb.JOINT_FIXED, [0, 0, 0],
+            parentFramePosition=(held_pose_in_hand(obj.spec) - self._hand_com).tolist(),
+            childFramePosition=(-obj.frame_from_com).tolist(),
+            parentFrameOrientation=tuple(WORLD_IN_HAND_WXYZ[[1, 2, 3, 0]]),
+            physicsClientId=self.client,
+        )
+        pb.changeConstraint(constraint, maxForce=2000, physicsClientId=self.client)
+        for link in (HAND_LINK, *FINGER_JOINTS):
+            pb.setCollisionFilterPair(self.robot, obj.body, link, -1, 0, physicsClientId=self.client)
+        return constraint
+
+    def _ik(self, tcp: np.ndarray, iterations: int) -> np.ndarray:
+        q = pb.calculateInverseKinematics(
+            self.robot, HAND_LINK, hand_target(tcp).tolist(), HAND_DOWN_XYZW,
+            lowerLimits=JOINT_LOW.tolist(), upperLimits=JOINT_HIGH.tolist(), jointRanges=self._ranges,
+            restPoses=READY_JOINTS.tolist(), maxNumIterations=iterations, residualThreshold=1e-6,
+            physicsClientId=self.client,
+        )
+        return np.clip(np.asarray(q[:ARM_DOF]), JOINT_LOW, JOINT_HIGH)
+
+    def _start_joints(self, tcp: np.ndarray) -> np.ndarray:
+        key = tuple(np.round(tcp, 9))
+        if key not in self._ik_cache:
+            for j, q in enumerate(READY_JOINTS):
+                pb.resetJointState(self.robot, j, q, physicsClientId=self.client)
+            for _ in range(20):  # IK from the current joints: iterate with resets to converge
+                q = self._ik(tcp, 200)
+                for j in _ARM:
+                    pb.resetJointState(self.robot, j, q[j], physicsClientId=self.client)
+            error = np.linalg.norm(self._tcp_pose()[0] - tcp)
+            if error > 1e-3:
+                raise ValueError(f"TCP start {tcp} is unreachable with the hand pointing down (error {error:.3g} m)")
+            self._ik_cache[key] = q
+        return self._ik_cache[key]
+
+    def _tcp_pose(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """TCP position and velocity, and the hand's rotation matrix."""
+        state = pb.getLinkState(self.robot, HAND_LINK, computeLinkVelocity=1, computeForwardKinematics=1,
+                                physicsClientId=self.client)
+        rot = np.asarray(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        tcp = np.asarray(state[4]) + rot @ TCP_IN_HAND
+        velocity = np.asarray(state[6]) + np.cross(state[7], tcp - np.asarray(state[0]))
+        return tcp, velocity, rot
+
+    # -- Backend interface --------------------------------------------------------------
+    def reset(self, initial: InitialState) -> SimState:
+        c = self.client
+        q = self._start_joints(np.asarray(initial.tcp_pos))
+        pb.restoreState(self._saved, physicsClientId=c)
+        for name, constraint in list(self._grasps.items()):
+            pb.removeConstraint(constraint, physicsClientId=c)
+            del self._grasps[name]
+        for j in _ARM:
+            pb.resetJointState(self.robot, j, q[j], physicsClientId=c)
+        half = self.task.closed_finger_width() / 2
+        for j in FINGER_JOINTS:
+            pb.resetJointState(self.robot, j, half, physicsClientId=c)
+        pb.setJointMotorControlArray(self.robot, _ARM, pb.POSITION_CONTROL, targetPositions=q.tolist(),
+                                     forces=ARM_FORCES, positionGains=[POSITION_GAIN] * ARM_DOF, physicsClientId=c)
+        pb.setJointMotorControlArray(self.robot, list(FINGER_JOINTS), pb.POSITION_CONTROL, targetPositions=[half] * 2,
+                                     forces=[FINGER_FORCE] * 2, physicsClientId=c)
+        tcp = self._tcp_pose()[0]
+        hand_rot = HAND_DOWN
+        for name, obj in self.objects.items():
+            spec = obj.spec
+            if spec.attachment == "none":
+                frame = np.asarray(initial.object_pos[name])
+            else:
+                frame = tcp + hand_rot @ (held_pose_in_hand(spec) - TCP_IN_HAND)
+            pb.resetBasePositionAndOrientation(obj.body, (frame - obj.frame_from_com).tolist(), (0, 0, 0, 1),
+                                               physicsClientId=c)
+            velocity = initial.object_vel.get(name, np.zeros(3))
+            pb.resetBaseVelocity(obj.body, list(velocity), [0, 0, 0], physicsClientId=c)
+            if spec.attachment == "grasp":
+                self._grasps[name] = self._attach(name)
+        self._target = tcp
+        self._physics_steps = 0
+        return self.read()
+
+    def apply(self, command: Command) -> None:
+        c = self.client
+        velocity = np.asarray(command.tcp_velocity)
+        self._target = np.minimum(np.maximum(self._target + velocity * self.task.dt, self._low), self._high)
+        q = self._ik(self._target, IK_ITERATIONS)
+        pb.setJointMotorControlArray(self.robot, _ARM, pb.POSITION_CONTROL, targetPositions=q.tolist(),
+                                     forces=ARM_FORCES, positionGains=[POSITION_GAIN] * ARM_DOF, physicsClientId=c)
+        half = command.finger_width / 2
+        pb.setJointMotorControlArray(self.robot, list(FINGER_JOINTS), pb.POSITION_CONTROL, targetPositions=[half] * 2,
+                                     forces=[FINGER_FORCE] * 2, physicsClientId=c)
+        if command.release:
+            for name in list(self._grasps):
+                pb.removeConstraint(self._grasps.pop(name), physicsClientId=c)
+                for link in (HAND_LINK, *FINGER_JOINTS):  # the hand may touch it from now on
+                    pb.setCollisionFilterPair(self.robot, self.objects[name].body, link, -1, 1, physicsClientId=c)
+
+    def advance(self) -> None:
+        for _ in range(self.substeps):
+            pb.stepSimulation(physicsClientId=self.client)
+        self._physics_steps += self.substeps
+
+    def read(self) -> SimState:
+        c = self.client
+        tcp, tcp_vel, _ = self._tcp_pose()
+        bodies = {}
+        for name, obj in self.objects.items():
+            com, orn = pb.getBasePositionAndOrientation(obj.body, physicsClientId=c)
+            rot = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+            linvel, angvel = pb.getBaseVelocity(obj.body, physicsClientId=c)
+            offset = rot @ obj.frame_from_com
+            bodies[name] = BodyState(np.asarray(com) + offset, _wxyz(orn), np.asarray(linvel) + np.cross(angvel, offset))
+        fingers = pb.getJointStates(self.robot, list(FINGER_JOINTS), physicsClientId=c)
+        width = fingers[0][0] + fingers[1][0]
+        if not np.isfinite(tcp.sum()):
+            raise SimulationError("PyBullet produced a non-finite robot state")
+        return SimState(time=self._physics_steps * PHYSICS_DT, tcp_pos=tcp, tcp_vel=tcp_vel, finger_width=float(width), bodies=bodies)
+
+    def close(self) -> None:
+        if pb.isConnected(self.client):
+            pb.disconnect(self.client)
