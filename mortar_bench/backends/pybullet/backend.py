@@ -10,7 +10,7 @@ from mortar_bench.backends.panda import (
     ARM_DOF, HAND_DOWN, JOINT_HIGH, JOINT_LOW, READY_JOINTS, TCP_IN_HAND, WORLD_IN_HAND_WXYZ, hand_target,
     held_pose_in_hand,
 )
-from mortar_bench.backends.pybullet.scene import FINGER_JOINTS, HAND_LINK, PHYSICS_DT, new_world
+from mortar_bench.backends.pybullet.scene import FINGER_JOINTS, HAND_LINK, PHYSICS_DT, build_world, physics_substeps
 from mortar_bench.tasks.spec import BodyState, Command, InitialState, SimState, TaskSpec
 
 #: hand pointing down as a PyBullet quaternion (x, y, z, w): a half turn about x
@@ -33,20 +33,19 @@ class PybulletBackend(Backend):
 
     def __init__(self, task: TaskSpec) -> None:
         super().__init__(task)
-        self.client, self.robot, self.objects, self.substeps = new_world(task)
-        c = self.client
-        hand_com = pb.getDynamicsInfo(self.robot, HAND_LINK, physicsClientId=c)[3]
-        self._hand_com = np.asarray(hand_com)
-        self._grasps: dict[str, int] = {}
+        self.client = pb.connect(pb.DIRECT)
+        self.substeps = physics_substeps(task)
+        self._build()
+        self._hand_com = np.asarray(pb.getDynamicsInfo(self.robot, HAND_LINK, physicsClientId=self.client)[3])
         self._low, self._high = np.array(task.workspace_low), np.array(task.workspace_high)
         self._ranges = (JOINT_HIGH - JOINT_LOW).tolist()
         self._target = np.zeros(3)
         self._physics_steps = 0
         self._ik_cache: dict[tuple[float, ...], np.ndarray] = {}
-        for obj in task.objects:
-            if obj.attachment == "rigid":
-                self._attach(obj.name)
-        self._saved = pb.saveState(physicsClientId=c)
+
+    def _build(self) -> None:
+        self.robot, self.objects = build_world(self.task, self.client)
+        self._grasps: dict[str, int] = {}
 
     # -- helpers ------------------------------------------------------------------------
     def _attach(self, name: str) -> int:
@@ -101,10 +100,7 @@ class PybulletBackend(Backend):
     def reset(self, initial: InitialState) -> SimState:
         c = self.client
         q = self._start_joints(np.asarray(initial.tcp_pos))
-        pb.restoreState(self._saved, physicsClientId=c)
-        for name, constraint in list(self._grasps.items()):
-            pb.removeConstraint(constraint, physicsClientId=c)
-            del self._grasps[name]
+        self._build()
         for j in _ARM:
             pb.resetJointState(self.robot, j, q[j], physicsClientId=c)
         half = self.task.closed_finger_width() / 2
@@ -126,8 +122,10 @@ class PybulletBackend(Backend):
                                                physicsClientId=c)
             velocity = initial.object_vel.get(name, np.zeros(3))
             pb.resetBaseVelocity(obj.body, list(velocity), [0, 0, 0], physicsClientId=c)
-            if spec.attachment == "grasp":
-                self._grasps[name] = self._attach(name)
+            if spec.attachment != "none":
+                constraint = self._attach(name)
+                if spec.attachment == "grasp":
+                    self._grasps[name] = constraint
         self._target = tcp
         self._physics_steps = 0
         return self.read()

@@ -76,13 +76,18 @@ def load_robot(client: int) -> int:
     return robot
 
 
-def new_world(task: TaskSpec) -> tuple[int, int, dict[str, SceneObject], int]:
-    """A DIRECT client with ground plane, robot and task objects; returns the client, the
-    robot id, the objects by name and the number of physics steps per control period."""
+def physics_substeps(task: TaskSpec) -> int:
     substeps = task.dt / PHYSICS_DT
     if abs(substeps - round(substeps)) > 1e-9:
         raise ValueError(f"control period {task.dt} s is not a whole number of {PHYSICS_DT} s physics steps")
-    client = pb.connect(pb.DIRECT)
+    return int(round(substeps))
+
+
+def build_world(task: TaskSpec, client: int) -> tuple[int, dict[str, SceneObject]]:
+    """Empty ``client`` and fill it with ground plane, robot and task objects. Rebuilding
+    at every reset is what makes PyBullet episodes repeat exactly: restoreState leaves
+    solver caches behind that change the next episode's contacts."""
+    pb.resetSimulation(physicsClientId=client)
     pb.setGravity(0, 0, -9.81, physicsClientId=client)
     pb.setPhysicsEngineParameter(fixedTimeStep=PHYSICS_DT, numSubSteps=0, deterministicOverlappingPairs=1,
                                  physicsClientId=client)
@@ -90,4 +95,4 @@ def new_world(task: TaskSpec) -> tuple[int, int, dict[str, SceneObject], int]:
     pb.createMultiBody(0, plane, physicsClientId=client)
     robot = load_robot(client)
     objects = {o.name: build_object(o, client) for o in task.objects}
-    return client, robot, objects, int(round(substeps))
+    return robot, objects
