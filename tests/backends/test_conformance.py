@@ -62,14 +62,19 @@ def test_same_seed_same_trajectory(make_env, task):
     policy = make_policy("random", TASKS[task], seed=3)
     actions = [policy(None) for _ in range(120)]
 
-    def trajectory():
-        obs, _ = env.reset(seed=11)
+    def trajectory(e):
+        obs, _ = e.reset(seed=11)
         out = [obs]
         for a in actions:
-            out.append(env.step(a)[0])
+            out.append(e.step(a)[0])
         return np.array(out)
 
-    np.testing.assert_array_equal(trajectory(), trajectory())
+    first = trajectory(env)
+    env.reset(seed=99)  # an unrelated episode in between must leave no trace
+    for a in actions[:40]:
+        env.step(a)
+    np.testing.assert_array_equal(trajectory(env), first)
+    np.testing.assert_array_equal(trajectory(make_env(task)), first)
 
 
 def test_bad_actions(make_env, task):

@@ -21,6 +21,7 @@ FINGER_FORCE = 40.0
 #: a 0.5 m/s diagonal move stays within 6 mm of its target (0.1 and 5 lag by 5 cm)
 POSITION_GAIN = 0.3
 IK_ITERATIONS = 20
+HOLD_FORCE = 2000.0
 _ARM = list(range(ARM_DOF))
 
 
@@ -35,17 +36,17 @@ class PybulletBackend(Backend):
         super().__init__(task)
         self.client = pb.connect(pb.DIRECT)
         self.substeps = physics_substeps(task)
-        self._build()
+        self.robot, self.objects = build_world(task, self.client)
         self._hand_com = np.asarray(pb.getDynamicsInfo(self.robot, HAND_LINK, physicsClientId=self.client)[3])
         self._low, self._high = np.array(task.workspace_low), np.array(task.workspace_high)
         self._ranges = (JOINT_HIGH - JOINT_LOW).tolist()
         self._target = np.zeros(3)
         self._physics_steps = 0
         self._ik_cache: dict[tuple[float, ...], np.ndarray] = {}
-
-    def _build(self) -> None:
-        self.robot, self.objects = build_world(self.task, self.client)
-        self._grasps: dict[str, int] = {}
+        # Every held object keeps one constraint for the life of the world; a release sets
+        # its force to zero, so each episode starts from a world of the same structure.
+        self._holds = {o.name: self._attach(o.name) for o in task.objects if o.attachment != "none"}
+        self._saved = pb.saveState(physicsClientId=self.client)
 
     # -- helpers ------------------------------------------------------------------------
     def _attach(self, name: str) -> int:
@@ -58,9 +59,7 @@ class PybulletBackend(Backend):
             parentFrameOrientation=tuple(WORLD_IN_HAND_WXYZ[[1, 2, 3, 0]]),
             physicsClientId=self.client,
         )
-        pb.changeConstraint(constraint, maxForce=2000, physicsClientId=self.client)
-        for link in (HAND_LINK, *FINGER_JOINTS):
-            pb.setCollisionFilterPair(self.robot, obj.body, link, -1, 0, physicsClientId=self.client)
+        pb.changeConstraint(constraint, maxForce=HOLD_FORCE, physicsClientId=self.client)
         return constraint
 
     def _ik(self, tcp: np.ndarray, iterations: int) -> np.ndarray:
@@ -100,7 +99,15 @@ class PybulletBackend(Backend):
     def reset(self, initial: InitialState) -> SimState:
         c = self.client
         q = self._start_joints(np.asarray(initial.tcp_pos))
-        self._build()
+        pb.restoreState(self._saved, physicsClientId=c)
+        # Objects are parked apart in the saved state; one collision pass there drops the
+        # last episode's contact manifolds, whose warm-start would otherwise leak into this
+        # episode and make it differ from a fresh one.
+        pb.performCollisionDetection(physicsClientId=c)
+        for name, constraint in self._holds.items():
+            pb.changeConstraint(constraint, maxForce=HOLD_FORCE, physicsClientId=c)
+            for link in (HAND_LINK, *FINGER_JOINTS):
+                pb.setCollisionFilterPair(self.robot, self.objects[name].body, link, -1, 0, physicsClientId=c)
         for j in _ARM:
             pb.resetJointState(self.robot, j, q[j], physicsClientId=c)
         half = self.task.closed_finger_width() / 2
@@ -122,12 +129,9 @@ class PybulletBackend(Backend):
                                                physicsClientId=c)
             velocity = initial.object_vel.get(name, np.zeros(3))
             pb.resetBaseVelocity(obj.body, list(velocity), [0, 0, 0], physicsClientId=c)
-            if spec.attachment != "none":
-                constraint = self._attach(name)
-                if spec.attachment == "grasp":
-                    self._grasps[name] = constraint
         self._target = tcp
         self._physics_steps = 0
+        self._released = False
         return self.read()
 
     def apply(self, command: Command) -> None:
@@ -140,11 +144,13 @@ class PybulletBackend(Backend):
         half = command.finger_width / 2
         pb.setJointMotorControlArray(self.robot, list(FINGER_JOINTS), pb.POSITION_CONTROL, targetPositions=[half] * 2,
                                      forces=[FINGER_FORCE] * 2, physicsClientId=c)
-        if command.release:
-            for name in list(self._grasps):
-                pb.removeConstraint(self._grasps.pop(name), physicsClientId=c)
-                for link in (HAND_LINK, *FINGER_JOINTS):  # the hand may touch it from now on
-                    pb.setCollisionFilterPair(self.robot, self.objects[name].body, link, -1, 1, physicsClientId=c)
+        if command.release and not self._released:
+            self._released = True
+            for name, constraint in self._holds.items():
+                if self.objects[name].spec.attachment == "grasp":
+                    pb.changeConstraint(constraint, maxForce=0, physicsClientId=c)
+                    for link in (HAND_LINK, *FINGER_JOINTS):  # the hand may touch it from now on
+                        pb.setCollisionFilterPair(self.robot, self.objects[name].body, link, -1, 1, physicsClientId=c)
 
     def advance(self) -> None:
         for _ in range(self.substeps):

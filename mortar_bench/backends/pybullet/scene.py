@@ -55,12 +55,13 @@ def _centre_of_mass(obj: ObjectSpec) -> np.ndarray:
     return np.average(np.asarray(centres, float), axis=0, weights=volumes)
 
 
-def build_object(obj: ObjectSpec, client: int) -> SceneObject:
+def build_object(obj: ObjectSpec, index: int, client: int) -> SceneObject:
+    """Create the body, parked out of everything's way (a saved world keeps it there)."""
     dynamic = obj.kind == "free"
     com = _centre_of_mass(obj) if dynamic else np.zeros(3)
     shape = -1 if obj.kind == "marker" else _collision_shape(obj, com, client)
     mass = obj.mass if dynamic else 0.0
-    body = pb.createMultiBody(baseMass=mass, baseCollisionShapeIndex=shape, basePosition=[0, 0, -1],
+    body = pb.createMultiBody(baseMass=mass, baseCollisionShapeIndex=shape, basePosition=[5.0 * (index + 1), 0, 5],
                               physicsClientId=client)
     if shape >= 0:
         pb.changeDynamics(body, -1, lateralFriction=obj.friction, spinningFriction=0.001, physicsClientId=client)
@@ -84,9 +85,7 @@ def physics_substeps(task: TaskSpec) -> int:
 
 
 def build_world(task: TaskSpec, client: int) -> tuple[int, dict[str, SceneObject]]:
-    """Empty ``client`` and fill it with ground plane, robot and task objects. Rebuilding
-    at every reset is what makes PyBullet episodes repeat exactly: restoreState leaves
-    solver caches behind that change the next episode's contacts."""
+    """Empty ``client`` and fill it with ground plane, robot and task objects."""
     pb.resetSimulation(physicsClientId=client)
     pb.setGravity(0, 0, -9.81, physicsClientId=client)
     pb.setPhysicsEngineParameter(fixedTimeStep=PHYSICS_DT, numSubSteps=0, deterministicOverlappingPairs=1,
@@ -94,5 +93,5 @@ def build_world(task: TaskSpec, client: int) -> tuple[int, dict[str, SceneObject
     plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=client)
     pb.createMultiBody(0, plane, physicsClientId=client)
     robot = load_robot(client)
-    objects = {o.name: build_object(o, client) for o in task.objects}
+    objects = {o.name: build_object(o, i, client) for i, o in enumerate(task.objects)}
     return robot, objects
