@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 TASKS  := point_reach cube_stack peg_in_hole ball_balance ball_catch
 
-.PHONY: setup demo test bench results clean
+.PHONY: setup demo test bench results report clean
 
 $(BIN)/mortar-bench: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mortar-bench needs Python 3.11 (set PYTHON=...)"; exit 2; }
@@ -27,8 +27,8 @@ test: setup
 bench: setup
 	@mkdir -p results/benchmarks
 	$(BIN)/python -m pytest tests/benchmarks --benchmark-only -rxX -s \
-	    --benchmark-json=results/benchmarks/mujoco_step.json.tmp
-	mv results/benchmarks/mujoco_step.json.tmp results/benchmarks/mujoco_step.json
+	    --benchmark-json=results/benchmarks/step_speed.json.tmp
+	mv results/benchmarks/step_speed.json.tmp results/benchmarks/step_speed.json
 
 # Scripted and random controllers, 50 seeded episodes per task, one JSON file each.
 results: setup
@@ -38,6 +38,10 @@ results: setup
 	    $(BIN)/mortar-bench rollout --backend mujoco --task $$task --policy $$policy --episodes 50 --json > $$out.tmp \
 	      && mv $$out.tmp $$out && echo "wrote $$out" || { rm -f $$out.tmp; exit 1; }; \
 	done; done
+
+# Cross-backend table (results/backends.md, .json) with the benchmark's speed figures.
+report: bench
+	$(BIN)/mortar-bench backends-report --episodes 50
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .benchmarks

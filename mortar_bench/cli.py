@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from typing import Sequence
 
@@ -74,6 +75,17 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_backends_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from mortar_bench.report.backends import run_report, write_report
+
+    results = run_report(args.episodes, args.seed, args.jobs, progress=sys.stderr.isatty())
+    md, js = write_report(results, Path(args.out), Path(args.benchmarks))
+    print(f"wrote {md} and {js}")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -98,6 +110,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
     p.set_defaults(func=_cmd_rollout)
+
+    p = sub.add_parser("backends-report", help="scripted and random controllers on every installed backend x task")
+    p.add_argument("--episodes", type=_positive_int, default=50, help="episodes per cell (default: 50)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
+    p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
+    p.add_argument("--out", default="results", help="folder for backends.md and backends.json (default: results)")
+    p.add_argument("--benchmarks", default="results/benchmarks/step_speed.json",
+                   help="pytest-benchmark JSON whose speed figures go in the report")
+    p.set_defaults(func=_cmd_backends_report)
     return parser
 
 

@@ -8,10 +8,10 @@ INSTALLED_BACKENDS = [name for name, e in backend_entries().items() if e.install
 
 def pytest_generate_tests(metafunc):
     """``backend`` and ``task`` arguments run over every installed backend and every task."""
-    if "backend" in metafunc.fixturenames:
+    explicit = {a for m in metafunc.definition.iter_markers("parametrize") for a in m.args[0].split(",")}
+    if "backend" in metafunc.fixturenames and "backend" not in explicit:
         metafunc.parametrize("backend", INSTALLED_BACKENDS)
-    explicit = any(m.name == "parametrize" and "task" in m.args[0] for m in metafunc.definition.iter_markers())
-    if "task" in metafunc.fixturenames and not explicit:
+    if "task" in metafunc.fixturenames and "task" not in explicit:
         metafunc.parametrize("task", list(TASKS))
 
 

@@ -1,35 +1,16 @@
 """Finding backends: built-ins, runtime registration, missing packages, entry points."""
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import mortar_bench
-from mortar_bench.backends import Backend, BackendEntry, BackendNotInstalledError, backend_entries, get_backend
+from mortar_bench.backends import BackendEntry, BackendNotInstalledError, backend_entries, get_backend
 from mortar_bench.backends import registry
-from mortar_bench.tasks.spec import BodyState, SimState
-
-
-class KinematicToyBackend(Backend):
-    """Moves the TCP exactly as commanded; objects sit where they were placed."""
-
-    name = "toy"
-
-    def reset(self, initial):
-        self.time, self.tcp = 0.0, np.asarray(initial.tcp_pos, float).copy()
-        self.objects = {o.name: np.asarray(initial.object_pos.get(o.name, self.tcp + o.held_offset), float)
-                        for o in self.task.objects}
-        self.velocity = np.zeros(3)
-        return self.read()
-
-    def apply(self, command):
-        self.velocity = np.asarray(command.tcp_velocity)
-
-    def advance(self):
-        self.tcp = self.tcp + self.velocity * self.task.dt
-        self.time += self.task.dt
-
-    def read(self):
-        bodies = {n: BodyState(p, np.array([1.0, 0, 0, 0]), np.zeros(3)) for n, p in self.objects.items()}
-        return SimState(self.time, self.tcp.copy(), self.velocity.copy(), 0.0, bodies)
+from tests.backends.toy_adapter import KinematicToyBackend
 
 
 def test_builtin_mujoco_is_found():
@@ -56,13 +37,28 @@ def test_runtime_registration_gives_a_working_env(monkeypatch):
     np.testing.assert_allclose(env.backend.tcp - start, [0.5 / 60, 0, 0])
 
 
-def test_entry_points_are_discovered(monkeypatch):
-    class FakeEntryPoint:
-        name, value, dist = "toy_ep", f"{__name__}:KinematicToyBackend", None
-
-    monkeypatch.setattr(registry, "entry_points", lambda group: [FakeEntryPoint] if group == registry.ENTRY_POINT_GROUP else [])
-    assert get_backend("toy_ep") is KinematicToyBackend
-    assert backend_entries()["toy_ep"].source.startswith("entry point")
+def test_an_installed_distribution_registers_by_entry_point(tmp_path):
+    """A real distribution on sys.path (dist-info with entry_points.txt), as pip installs
+    one, is found by name in a fresh interpreter."""
+    (tmp_path / "toy_adapter.py").write_text((Path(__file__).with_name("toy_adapter.py")).read_text())
+    dist = tmp_path / "mortar_toy-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: mortar-toy\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[mortar_bench.backends]\ntoy = toy_adapter:KinematicToyBackend\n")
+    code = textwrap.dedent("""
+        import numpy as np, mortar_bench
+        from mortar_bench.backends import backend_entries
+        print(backend_entries()["toy"].source)
+        env = mortar_bench.make("point_reach", backend="toy")
+        env.reset(seed=0)
+        start = env.backend.tcp.copy()
+        env.step(np.array([0.0, 1.0, 0.0]))
+        print(round(float(env.backend.tcp[1] - start[1]), 6))
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                          env={"PYTHONPATH": str(tmp_path), "PATH": ""})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["entry", "point", "(mortar-toy)", str(round(0.5 / 60, 6))]
 
 
 def test_a_non_backend_target_is_refused(monkeypatch):

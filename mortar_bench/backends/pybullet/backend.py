@@ -25,6 +25,11 @@ HOLD_FORCE = 2000.0
 _ARM = list(range(ARM_DOF))
 
 
+def _cross(a, b) -> np.ndarray:
+    """3-vector cross product; numpy's np.cross costs ~30 µs per call, this ~1 µs."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _wxyz(q_xyzw) -> np.ndarray:
     return np.array([q_xyzw[3], q_xyzw[0], q_xyzw[1], q_xyzw[2]])
 
@@ -92,7 +97,7 @@ class PybulletBackend(Backend):
                                 physicsClientId=self.client)
         rot = np.asarray(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         tcp = np.asarray(state[4]) + rot @ TCP_IN_HAND
-        velocity = np.asarray(state[6]) + np.cross(state[7], tcp - np.asarray(state[0]))
+        velocity = np.asarray(state[6]) + _cross(state[7], tcp - np.asarray(state[0]))
         return tcp, velocity, rot
 
     # -- Backend interface --------------------------------------------------------------
@@ -166,7 +171,7 @@ class PybulletBackend(Backend):
             rot = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
             linvel, angvel = pb.getBaseVelocity(obj.body, physicsClientId=c)
             offset = rot @ obj.frame_from_com
-            bodies[name] = BodyState(np.asarray(com) + offset, _wxyz(orn), np.asarray(linvel) + np.cross(angvel, offset))
+            bodies[name] = BodyState(np.asarray(com) + offset, _wxyz(orn), np.asarray(linvel) + _cross(angvel, offset))
         fingers = pb.getJointStates(self.robot, list(FINGER_JOINTS), physicsClientId=c)
         width = fingers[0][0] + fingers[1][0]
         if not np.isfinite(tcp.sum()):

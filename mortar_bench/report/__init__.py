@@ -1,0 +1,1 @@
+"""Tables and plots from runs and result files."""
