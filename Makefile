@@ -4,9 +4,8 @@
 PYTHON ?= python3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
-TASKS  := point_reach cube_stack peg_in_hole ball_balance ball_catch
 
-.PHONY: setup demo test bench results report clean
+.PHONY: setup demo test bench report clean
 
 $(BIN)/mortar-bench: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mortar-bench needs Python 3.11 (set PYTHON=...)"; exit 2; }
@@ -29,15 +28,6 @@ bench: setup
 	$(BIN)/python -m pytest tests/benchmarks --benchmark-only -rxX -s \
 	    --benchmark-json=results/benchmarks/step_speed.json.tmp
 	mv results/benchmarks/step_speed.json.tmp results/benchmarks/step_speed.json
-
-# Scripted and random controllers, 50 seeded episodes per task, one JSON file each.
-results: setup
-	@mkdir -p results/rollouts
-	@for task in $(TASKS); do for policy in scripted random; do \
-	    out=results/rollouts/mujoco_$${task}_$${policy}.json; \
-	    $(BIN)/mortar-bench rollout --backend mujoco --task $$task --policy $$policy --episodes 50 --json > $$out.tmp \
-	      && mv $$out.tmp $$out && echo "wrote $$out" || { rm -f $$out.tmp; exit 1; }; \
-	done; done
 
 # Cross-backend table (results/backends.md, .json) with the benchmark's speed figures.
 report: bench

@@ -1,9 +1,17 @@
+import os
+
 import pytest
 
 from mortar_bench.backends import backend_entries
 from mortar_bench.tasks import TASKS
 
-INSTALLED_BACKENDS = [name for name, e in backend_entries().items() if e.installed and e.source == "builtin"]
+#: Backends under test: every installed built-in one, or the comma-separated names in
+#: MORTAR_BENCH_BACKENDS (how a third-party adapter runs the conformance suite on itself).
+INSTALLED_BACKENDS = (
+    [n.strip() for n in os.environ["MORTAR_BENCH_BACKENDS"].split(",") if n.strip()]
+    if os.environ.get("MORTAR_BENCH_BACKENDS")
+    else [name for name, e in backend_entries().items() if e.installed and e.source == "builtin"]
+)
 
 
 def pytest_generate_tests(metafunc):
