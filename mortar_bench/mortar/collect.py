@@ -1,0 +1,195 @@
+"""Noisy data collection (paper §3.2.1): run a black-box policy with Gaussian action noise,
+label every (s_t, a_t) of a trajectory with that trajectory's STL robustness."""
+from __future__ import annotations
+
+import subprocess
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from tqdm import tqdm
+
+from mortar_bench import __version__
+from mortar_bench.mortar.dataset import Dataset
+from mortar_bench.policies import Policy
+
+#: seeds of the noise search's pilot runs start here, apart from any dataset's seeds
+PILOT_SEED_OFFSET = 1_000_000
+CHUNK = 10  # trajectories per worker task
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    obs: np.ndarray  # (T, obs_dim)
+    act: np.ndarray  # (T, act_dim), the executed (noisy, clipped) actions
+    scores: dict[str, float]
+
+
+#: Correlation time of the action noise. White noise at 60 Hz averages out before the
+#: arm moves far, so even σ = 3 left point_reach at 100 % success; noise that persists
+#: for a quarter second pushes trajectories off course the way a faulty policy would.
+NOISE_CORRELATION = 0.25
+
+
+def noisy_episode(env, policy: Policy, sigma: float, seed: int, rng: np.random.Generator,
+                  score: Callable[[list, list, dict], dict[str, float]] | None = None,
+                  correlation: float = NOISE_CORRELATION, dt: float = 1 / 60) -> Trajectory:
+    """One episode of ``policy`` plus Gaussian noise, clipped to the action space.
+
+    The noise is N(0, σ²) at every step and AR(1) over steps with correlation time
+    ``correlation`` seconds (0 gives white noise).
+
+    ``score`` turns (observations, actions, last info) into robustness per spec; by default
+    it reads ``info["robustness"]`` as :class:`~mortar_bench.env.MortarEnv` provides it, so
+    any other gymnasium env with Box spaces works given its own ``score``.
+    """
+    low, high = env.action_space.low, env.action_space.high
+    rho = float(np.exp(-dt / correlation)) if correlation > 0 else 0.0
+    innovation = np.sqrt(1.0 - rho**2)
+    noise = rng.normal(0.0, sigma, low.shape)
+    obs, info = env.reset(seed=seed)
+    observations, actions = [], []
+    while True:
+        action = np.clip(np.asarray(policy(obs), dtype=np.float64) + noise, low, high)
+        noise = rho * noise + innovation * rng.normal(0.0, sigma, low.shape)
+        observations.append(np.asarray(obs, np.float32))
+        actions.append(action.astype(np.float32))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    scores = info["robustness"] if score is None else score(observations, actions, info)
+    return Trajectory(np.array(observations), np.array(actions), dict(scores))
+
+
+@dataclass(frozen=True)
+class _Chunk:
+    backend: str
+    task: str
+    policy: str
+    sigma: float
+    seeds: tuple[int, ...]
+    noise_seed: int
+
+
+def _run_chunk(chunk: _Chunk) -> list[Trajectory]:
+    from mortar_bench.env import MortarEnv
+    from mortar_bench.policies import make_policy
+
+    env = MortarEnv(chunk.task, backend=chunk.backend)
+    out = []
+    for seed in chunk.seeds:
+        policy = make_policy(chunk.policy, env.task, seed=seed)
+        rng = np.random.default_rng([chunk.noise_seed, seed])
+        out.append(noisy_episode(env, policy, chunk.sigma, seed, rng, dt=env.task.dt))
+    env.close()
+    return out
+
+
+def run_trajectories(backend: str, task: str, policy: str, sigma: float, seeds: Sequence[int],
+                     jobs: int = 1, progress: bool = False, desc: str = "collect") -> list[Trajectory]:
+    """Trajectories for ``seeds`` on a process pool, in seed order."""
+    chunks = [_Chunk(backend, task, policy, sigma, tuple(seeds[i:i + CHUNK]), seeds[0] if seeds else 0)
+              for i in range(0, len(seeds), CHUNK)]
+    bar = tqdm(total=len(seeds), desc=desc, unit="traj", disable=not progress, leave=False)
+    results: list[Trajectory] = []
+    if jobs <= 1:
+        for c in chunks:
+            results += _run_chunk(c)
+            bar.update(len(c.seeds))
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            for c, trajs in zip(chunks, pool.map(_run_chunk, chunks)):
+                results += trajs
+                bar.update(len(c.seeds))
+    bar.close()
+    return results
+
+
+def success_rate(trajectories: list[Trajectory], spec: str = "standard") -> float:
+    return float(np.mean([t.scores[spec] > 0 for t in trajectories]))
+
+
+class NoiseSearchError(RuntimeError):
+    """No noise level puts the noisy policy's success inside the target band."""
+
+
+def find_noise(backend: str, task: str, policy: str, band: tuple[float, float] = (0.4, 0.8), pilot: int = 40,
+               jobs: int = 1, progress: bool = False, spec: str = "standard") -> tuple[float, list[dict[str, float]]]:
+    """σ whose noisy standard-spec success lies in ``band`` (paper Table 3: 0.4–0.8).
+
+    Doubles σ from 0.05 until success falls to the band's top, then bisects; every probe
+    runs ``pilot`` trajectories on seeds disjoint from any dataset's. Returns σ and the
+    probes made (σ, success), which go into the dataset's metadata.
+    """
+    lo_band, hi_band = band
+    seeds = list(range(PILOT_SEED_OFFSET, PILOT_SEED_OFFSET + pilot))
+    curve: list[dict[str, float]] = []
+
+    def probe(sigma: float) -> float:
+        rate = success_rate(run_trajectories(backend, task, policy, sigma, seeds, jobs, progress, f"noise σ={sigma:.3g}"), spec)
+        curve.append({"sigma": sigma, "success_rate": rate})
+        return rate
+
+    low, low_rate = 0.0, probe(0.0)
+    if low_rate < lo_band:
+        raise NoiseSearchError(f"the policy itself succeeds only {low_rate:.2f} of the time (< {lo_band}); no noise helps")
+    if low_rate <= hi_band:
+        return 0.0, curve
+    high = 0.05
+    while True:
+        rate = probe(high)
+        if lo_band <= rate <= hi_band:
+            return high, curve
+        if rate < lo_band:
+            break
+        low, high = high, high * 2
+        if high > 8.0:
+            raise NoiseSearchError(f"success stays above {hi_band} up to σ = 8: {curve}")
+    for _ in range(6):
+        mid = 0.5 * (low + high)
+        rate = probe(mid)
+        if lo_band <= rate <= hi_band:
+            return mid, curve
+        low, high = (mid, high) if rate > hi_band else (low, mid)
+    raise NoiseSearchError(f"no σ gave success in [{lo_band}, {hi_band}] (probes: {curve}); set --noise by hand")
+
+
+def code_version() -> str:
+    """Package version plus the git commit when running from a checkout."""
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent,
+                                capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return f"{__version__}+{commit}" if commit else __version__
+
+
+def build_dataset(trajectories: list[Trajectory], meta: dict[str, Any]) -> Dataset:
+    """Stack trajectories into a dataset, dropping those a simulation error cut short
+    (their robustness is -inf, which no regression can learn); the count goes in meta."""
+    kept = [t for t in trajectories if all(np.isfinite(v) for v in t.scores.values())]
+    obs = np.concatenate([t.obs for t in kept])
+    act = np.concatenate([t.act for t in kept])
+    traj = np.concatenate([np.full(len(t.obs), k, np.int32) for k, t in enumerate(kept)])
+    specs = list(kept[0].scores)
+    scores = {s: np.array([t.scores[s] for t in kept]) for s in specs}
+    return Dataset(obs, act, traj, scores, {**meta, "dropped_sim_errors": len(trajectories) - len(kept)})
+
+
+def collect(backend: str, task: str, policy: str, trajectories: int, sigma: float | str, seed: int = 0,
+            jobs: int = 1, progress: bool = False, policy_id: str | None = None) -> Dataset:
+    """The ``mortar-bench collect`` job: optional noise search, then the dataset."""
+    search: list[dict[str, float]] = []
+    if sigma == "auto":
+        sigma, search = find_noise(backend, task, policy, jobs=jobs, progress=progress)
+    seeds = list(range(seed, seed + trajectories))
+    trajs = run_trajectories(backend, task, policy, float(sigma), seeds, jobs, progress)
+    meta = {
+        "backend": backend, "task": task, "policy": policy, "policy_id": policy_id or policy,
+        "sigma": float(sigma), "noise_correlation_s": NOISE_CORRELATION, "noise_search": search, "seeds": [seed, seed + trajectories - 1],
+        "specs": list(trajs[0].scores), "code_version": code_version(),
+        "obs_dim": int(trajs[0].obs.shape[1]), "act_dim": int(trajs[0].act.shape[1]),
+    }
+    return build_dataset(trajs, meta)

@@ -1,0 +1,251 @@
+"""The prediction model M(s, a) -> ψ (paper §3.2.2): a small MLP trained on a dataset's
+pairs, its RQ1 metrics, a checkpoint format that cannot run code on load, and a numpy
+mirror of the network for the control loop (no torch dispatch per step)."""
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mortar_bench.io import write_atomic_bytes
+from mortar_bench.mortar.dataset import Dataset
+
+HIDDEN = (64, 64)
+SPLIT = (0.7, 0.1, 0.2)
+
+
+class LabelBalanceError(ValueError):
+    """The training labels are all safe or all unsafe: nothing to separate."""
+
+
+def _torch():
+    import torch
+
+    return torch
+
+
+def build_network(in_dim: int, hidden: tuple[int, ...] = HIDDEN):
+    """ReLU MLP with normalisation buffers, so a checkpoint carries its own scaling."""
+    torch = _torch()
+    nn = torch.nn
+
+    class ScoreModel(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            dims = (in_dim, *hidden)
+            layers: list[nn.Module] = []
+            for a, b in zip(dims[:-1], dims[1:]):
+                layers += [nn.Linear(a, b), nn.ReLU()]
+            layers.append(nn.Linear(dims[-1], 1))
+            self.net = nn.Sequential(*layers)
+            for name in ("in_mean", "in_std"):
+                self.register_buffer(name, torch.zeros(in_dim) if name == "in_mean" else torch.ones(in_dim))
+            self.register_buffer("out_mean", torch.zeros(()))
+            self.register_buffer("out_std", torch.ones(()))
+
+        def forward(self, x):  # x: (N, obs_dim + act_dim), raw units -> ψ in raw units
+            return self.net((x - self.in_mean) / self.in_std).squeeze(-1) * self.out_std + self.out_mean
+
+    return ScoreModel()
+
+
+def split_trajectories(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """7:1:2 split of trajectory ids: pairs of one trajectory are strongly correlated, so
+    a split over pairs would leak test trajectories into training."""
+    order = np.random.default_rng(seed).permutation(n)
+    a, b = int(round(SPLIT[0] * n)), int(round((SPLIT[0] + SPLIT[1]) * n))
+    return order[:a], order[a:b], order[b:]
+
+
+def rq1_metrics(score: np.ndarray, predicted: np.ndarray, threshold: float = 0.0) -> dict[str, float]:
+    """The paper's RQ1 metrics with "unsafe" as the positive class (what the monitor must
+    catch), plus the rate of unsafe pairs predicted safe, the risk the paper names."""
+    from sklearn.metrics import accuracy_score, f1_score, mean_squared_error, roc_auc_score
+
+    unsafe = score <= 0.0
+    predicted_unsafe = predicted < threshold
+    both_classes = 0 < unsafe.sum() < unsafe.size
+    return {
+        "accuracy": float(accuracy_score(unsafe, predicted_unsafe)),
+        "f1": float(f1_score(unsafe, predicted_unsafe, zero_division=0.0)),
+        "mse": float(mean_squared_error(score, predicted)),
+        "roc_auc": float(roc_auc_score(unsafe, -predicted)) if both_classes else float("nan"),
+        "unsafe_predicted_safe": float(np.mean(~predicted_unsafe[unsafe])) if unsafe.any() else float("nan"),
+        "pairs": int(score.size),
+        "unsafe_fraction": float(unsafe.mean()),
+    }
+
+
+@dataclass
+class TrainedPredictor:
+    model: Any  # torch module
+    meta: dict[str, Any]
+
+    def save(self, path: str | Path) -> Path:
+        torch = _torch()
+        buffer = io.BytesIO()
+        torch.save({"state_dict": self.model.state_dict(), "meta": json.dumps(self.meta)}, buffer)
+        return write_atomic_bytes(path, buffer.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TrainedPredictor":
+        torch = _torch()
+        blob = torch.load(path, map_location="cpu", weights_only=True)  # tensors and strings only
+        meta = json.loads(blob["meta"])
+        model = build_network(meta["obs_dim"] + meta["act_dim"], tuple(meta["hidden"]))
+        model.load_state_dict(blob["state_dict"])
+        model.eval()
+        return cls(model, meta)
+
+    def fast(self) -> "FastPredictor":
+        return FastPredictor.from_model(self.model, self.meta)
+
+
+def repair_statistics(dataset: Dataset, spec: str) -> dict[str, Any]:
+    """ψ_max = mean + 2σ of the trajectory scores; A_min/A_max = mean ∓ 2σ of the actions,
+    within the recorded min/max (paper eq. 6–8)."""
+    scores = dataset.scores[spec]
+    act = dataset.act.astype(np.float64)
+    mean, std = act.mean(axis=0), act.std(axis=0)
+    return {
+        "psi_mean": float(scores.mean()), "psi_std": float(scores.std()),
+        "psi_max": float(scores.mean() + 2 * scores.std()),
+        "a_min": np.maximum(mean - 2 * std, act.min(axis=0)).tolist(),
+        "a_max": np.minimum(mean + 2 * std, act.max(axis=0)).tolist(),
+    }
+
+
+def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int = 200, patience: int = 10,
+        batch_size: int = 1024, lr: float = 1e-3, progress: bool = False) -> TrainedPredictor:
+    """Train M on the train split with early stopping on validation MSE; report RQ1 metrics
+    on the test split."""
+    torch = _torch()
+    from tqdm import tqdm
+
+    train_t, val_t, test_t = split_trajectories(dataset.n_trajectories, seed)
+    scores = dataset.scores[spec]
+    train_scores = scores[train_t]
+    if np.all(train_scores > 0):
+        raise LabelBalanceError(f"every training trajectory satisfies the {spec} spec: raise the noise (--noise)")
+    if np.all(train_scores <= 0):
+        raise LabelBalanceError(f"no training trajectory satisfies the {spec} spec: lower the noise (--noise)")
+
+    x_all = np.concatenate([dataset.obs, dataset.act], axis=1).astype(np.float32)
+    y_all = dataset.labels(spec).astype(np.float32)
+
+    def rows(trajs: np.ndarray) -> np.ndarray:
+        return np.flatnonzero(np.isin(dataset.traj, trajs))
+
+    tr, va, te = rows(train_t), rows(val_t), rows(test_t)
+    torch.manual_seed(seed)
+    model = build_network(x_all.shape[1])
+    x_tr = torch.from_numpy(x_all[tr])
+    y_tr = torch.from_numpy(y_all[tr])
+    model.in_mean.copy_(x_tr.mean(0))
+    model.in_std.copy_(x_tr.std(0).clamp_min(1e-6))
+    model.out_mean.copy_(y_tr.mean())
+    model.out_std.copy_(y_tr.std().clamp_min(1e-6))
+    x_va, y_va = torch.from_numpy(x_all[va]), torch.from_numpy(y_all[va])
+    optimiser = torch.optim.Adam(model.parameters(), lr=lr)
+    out_std = model.out_std.item()
+    best, best_state, stale, epochs = float("inf"), None, 0, 0
+    generator = torch.Generator().manual_seed(seed)
+    for epoch in tqdm(range(max_epochs), desc=f"fit {spec}", unit="epoch", disable=not progress, leave=False):
+        model.train()
+        for idx in torch.randperm(len(tr), generator=generator).split(batch_size):
+            optimiser.zero_grad()
+            loss = torch.mean(((model(x_tr[idx]) - y_tr[idx]) / out_std) ** 2)
+            loss.backward()
+            optimiser.step()
+        model.eval()
+        with torch.no_grad():
+            val = torch.mean((model(x_va) - y_va) ** 2).item()
+        epochs = epoch + 1
+        if val < best - 1e-9:
+            best, stale = val, 0
+            best_state = {k: v.clone() for k, v in model.state_dict().items()}
+        else:
+            stale += 1
+            if stale >= patience:
+                break
+    model.load_state_dict(best_state)
+    model.eval()
+    with torch.no_grad():
+        predicted = model(torch.from_numpy(x_all[te])).numpy().astype(np.float64)
+    metrics = rq1_metrics(y_all[te].astype(np.float64), predicted)
+    meta = {
+        "spec": spec, "task": dataset.meta.get("task"), "backend": dataset.meta.get("backend"),
+        "policy": dataset.meta.get("policy"), "policy_id": dataset.meta.get("policy_id"),
+        "sigma": dataset.meta.get("sigma"), "obs_dim": int(dataset.obs.shape[1]), "act_dim": int(dataset.act.shape[1]),
+        "hidden": list(HIDDEN), "seed": seed, "epochs": epochs, "best_val_mse": best,
+        "split_trajectories": [len(train_t), len(val_t), len(test_t)], "test_metrics": metrics,
+        **repair_statistics(dataset, spec),
+    }
+    return TrainedPredictor(model, meta)
+
+
+class FastPredictor:
+    """The trained MLP in numpy (float64), for one pair per control step and for batches.
+
+    Keeps the first layer split into its observation and action parts, because repair
+    only moves the action: the observation's contribution is computed once per step."""
+
+    def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], in_mean: np.ndarray, in_std: np.ndarray,
+                 out_mean: float, out_std: float, meta: dict[str, Any]) -> None:
+        self.meta = meta
+        self.obs_dim, self.act_dim = int(meta["obs_dim"]), int(meta["act_dim"])
+        (w1, b1), *hidden, (w_out, b_out) = layers
+        scale = 1.0 / in_std
+        # fold input normalisation into the first layer: W1 ((x - m) / s) = (W1 / s) x - (W1 / s) m
+        w1 = w1 * scale
+        self.w1_obs, self.w1_act = w1[:, : self.obs_dim].copy(), w1[:, self.obs_dim:].copy()
+        self.b1 = b1 - w1 @ in_mean
+        self.hidden = hidden
+        self.w_out = w_out[0] * out_std
+        self.b_out = float(b_out[0] * out_std + out_mean)
+
+    @classmethod
+    def from_model(cls, model, meta: dict[str, Any]) -> "FastPredictor":
+        linears = [m for m in model.net if hasattr(m, "weight")]
+        layers = [(m.weight.detach().double().numpy(), m.bias.detach().double().numpy()) for m in linears]
+        return cls(layers, model.in_mean.double().numpy(), model.in_std.double().numpy(),
+                   float(model.out_mean), float(model.out_std), meta)
+
+    def check(self, obs: np.ndarray, act: np.ndarray) -> None:
+        if obs.shape[-1:] != (self.obs_dim,) or act.shape[-1:] != (self.act_dim,):
+            raise ValueError(
+                f"predictor for {self.meta.get('task')} on {self.meta.get('backend')} expects obs ({self.obs_dim},) "
+                f"and action ({self.act_dim},), got obs {obs.shape} and action {act.shape}"
+            )
+
+    def obs_term(self, obs: np.ndarray) -> np.ndarray:
+        """First-layer pre-activation contributed by the observation (and bias)."""
+        return obs @ self.w1_obs.T + self.b1 if obs.ndim == 2 else self.w1_obs @ obs + self.b1
+
+    def forward(self, obs_term: np.ndarray, act: np.ndarray) -> tuple[float | np.ndarray, list[np.ndarray]]:
+        """ψ and the pre-activations (for :meth:`action_gradient`); works on one pair or a batch."""
+        pre = obs_term + (act @ self.w1_act.T if act.ndim == 2 else self.w1_act @ act)
+        cache = [pre]
+        h = np.maximum(pre, 0.0)
+        for w, b in self.hidden:
+            pre = h @ w.T + b if h.ndim == 2 else w @ h + b
+            cache.append(pre)
+            h = np.maximum(pre, 0.0)
+        return h @ self.w_out + self.b_out, cache
+
+    def action_gradient(self, cache: list[np.ndarray]) -> np.ndarray:
+        """dψ/da from the cached pre-activations (ReLU network: a masked chain of matrices)."""
+        grad = self.w_out * (cache[-1] > 0)
+        for (w, _), pre in zip(reversed(self.hidden), reversed(cache[:-1])):
+            grad = (grad @ w) * (pre > 0)
+        return grad @ self.w1_act
+
+    def predict(self, obs: np.ndarray, act: np.ndarray) -> float | np.ndarray:
+        """ψ for one pair (1-D inputs) or a batch (2-D inputs)."""
+        obs, act = np.asarray(obs, np.float64), np.asarray(act, np.float64)
+        self.check(obs, act)
+        return self.forward(self.obs_term(obs), act)[0]

@@ -1,0 +1,193 @@
+"""Runtime repair (paper §3.3, Algorithms 1–2) behind one interface that every repairer
+implements: ``repair(obs, action) -> (action, info)``."""
+from __future__ import annotations
+
+import time
+from typing import Any, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+from mortar_bench.mortar.predictor import FastPredictor
+from mortar_bench.policies import Policy
+
+#: Paper values; α is unpublished, see the README for how the default was measured.
+PSI_THRES = 0.0
+EPSILON = 0.1
+ITERATIONS = 3
+ALPHA = 1.0
+
+
+class Repairer(Protocol):
+    def repair(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """The action to execute and an info dict with at least ``repaired``, ``psi_before``,
+        ``psi_after``, ``model_evals`` and ``seconds``."""
+
+
+def _finite(name: str, x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    if not np.isfinite(x).all():
+        raise ValueError(f"{name} contains NaN or inf; refusing to repair (it would reach the simulator)")
+    return x
+
+
+class MortarRepairer:
+    """Monitor with M(s, a) and repair unsafe actions by targeted BIM toward ψ_max.
+
+    If ψ = M(s, a) ≥ ψ_thres the action passes unchanged. Otherwise up to ``iterations``
+    steps a ← a − ε·sign(∇_a (M(s, a) − ψ_max)²), stopping early once M lies in
+    [ψ_thres, ψ_max]; the patch a_adv = a − a₀ is scaled by α and the result clipped to
+    [A_min, A_max] (statistics of the predictor's training data)."""
+
+    def __init__(self, predictor: FastPredictor, psi_thres: float = PSI_THRES, epsilon: float = EPSILON,
+                 iterations: int = ITERATIONS, alpha: float = ALPHA) -> None:
+        meta = predictor.meta
+        self.predictor = predictor
+        self.psi_thres, self.epsilon, self.iterations, self.alpha = psi_thres, epsilon, iterations, alpha
+        self.psi_max = float(meta["psi_max"])
+        if self.psi_max <= psi_thres:
+            raise ValueError(f"ψ_max = {self.psi_max:.4g} must exceed ψ_thres = {psi_thres:.4g}")
+        self.a_min, self.a_max = np.asarray(meta["a_min"], float), np.asarray(meta["a_max"], float)
+
+    def repair(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        start = time.perf_counter()
+        p = self.predictor
+        obs, a0 = _finite("observation", obs), _finite("action", action)
+        p.check(obs, a0)
+        base = p.obs_term(obs)
+        psi, cache = p.forward(base, a0)
+        psi_before, evals = float(psi), 1
+        if psi_before >= self.psi_thres:
+            return a0, {"repaired": False, "psi_before": psi_before, "psi_after": psi_before,
+                        "model_evals": evals, "seconds": time.perf_counter() - start}
+        a = a0
+        for _ in range(self.iterations):
+            # d/da (ψ - ψ_max)² = 2 (ψ - ψ_max) dψ/da
+            a = a - self.epsilon * np.sign((psi - self.psi_max) * p.action_gradient(cache))
+            psi, cache = p.forward(base, a)
+            evals += 1
+            if self.psi_thres <= psi <= self.psi_max:
+                break
+        repaired = np.minimum(np.maximum(a0 + self.alpha * (a - a0), self.a_min), self.a_max)
+        if not np.array_equal(repaired, a):
+            psi = p.forward(base, repaired)[0]
+            evals += 1
+        return repaired, {"repaired": True, "psi_before": psi_before, "psi_after": float(psi),
+                          "model_evals": evals, "seconds": time.perf_counter() - start}
+
+    def repair_batch(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The same algorithm for N pairs at once; rows stop independently."""
+        p = self.predictor
+        obs, a0 = _finite("observation", obs), _finite("action", action)
+        p.check(obs, a0)
+        base = p.obs_term(obs)
+        psi, cache = p.forward(base, a0)
+        psi_before = psi.copy()
+        active = psi < self.psi_thres
+        needs = active.copy()
+        a = a0.copy()
+        evals = np.ones(len(a0), int)
+        for _ in range(self.iterations):
+            if not active.any():
+                break
+            step = self.epsilon * np.sign((psi - self.psi_max)[:, None] * p.action_gradient(cache))
+            a[active] -= step[active]
+            new_psi, cache = p.forward(base, a)
+            evals[active] += 1
+            psi = np.where(active, new_psi, psi)
+            active &= ~((self.psi_thres <= psi) & (psi <= self.psi_max))
+        out = np.where(needs[:, None], np.minimum(np.maximum(a0 + self.alpha * (a - a0), self.a_min), self.a_max), a0)
+        changed = needs & np.any(out != a, axis=1)
+        psi_after = np.where(changed, p.forward(base, out)[0], psi)
+        evals[changed] += 1
+        return out, {"repaired": needs, "psi_before": psi_before, "psi_after": psi_after, "model_evals": evals}
+
+
+class TorchMortarRepairer:
+    """The straightforward implementation with torch autograd: the reference the fast
+    path is checked against and the baseline of the speed benchmark."""
+
+    def __init__(self, model, meta: dict[str, Any], psi_thres: float = PSI_THRES, epsilon: float = EPSILON,
+                 iterations: int = ITERATIONS, alpha: float = ALPHA) -> None:
+        import torch
+
+        self.torch, self.model = torch, model
+        self.psi_thres, self.epsilon, self.iterations, self.alpha = psi_thres, epsilon, iterations, alpha
+        self.psi_max = float(meta["psi_max"])
+        dtype = next(model.parameters()).dtype
+        self.a_min = torch.tensor(meta["a_min"], dtype=dtype)
+        self.a_max = torch.tensor(meta["a_max"], dtype=dtype)
+        self.dtype = dtype
+
+    def _psi(self, obs, act):
+        return self.model(self.torch.cat([obs, act])[None])[0]
+
+    def repair(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        torch = self.torch
+        start = time.perf_counter()
+        obs_t = torch.as_tensor(_finite("observation", obs), dtype=self.dtype)
+        a0 = torch.as_tensor(_finite("action", action), dtype=self.dtype)
+        with torch.no_grad():
+            psi_before = float(self._psi(obs_t, a0))
+        evals = 1
+        if psi_before >= self.psi_thres:
+            return a0.numpy().astype(np.float64), {"repaired": False, "psi_before": psi_before,
+                                                   "psi_after": psi_before, "model_evals": evals,
+                                                   "seconds": time.perf_counter() - start}
+        a = a0.clone()
+        for _ in range(self.iterations):
+            a.requires_grad_(True)
+            loss = (self._psi(obs_t, a) - self.psi_max) ** 2
+            (grad,) = torch.autograd.grad(loss, a)
+            with torch.no_grad():
+                a = a - self.epsilon * torch.sign(grad)
+                psi = float(self._psi(obs_t, a))
+            evals += 2
+            if self.psi_thres <= psi <= self.psi_max:
+                break
+        with torch.no_grad():
+            repaired = torch.clamp(a0 + self.alpha * (a - a0), self.a_min, self.a_max)
+            psi_after = float(self._psi(obs_t, repaired))
+        return repaired.numpy().astype(np.float64), {"repaired": True, "psi_before": psi_before,
+                                                     "psi_after": psi_after, "model_evals": evals + 1,
+                                                     "seconds": time.perf_counter() - start}
+
+
+class RepairedPolicy:
+    """``policy`` with every action passed through ``repairer``; ``last_info`` keeps the
+    repairer's info of the latest call."""
+
+    def __init__(self, policy: Policy, repairer: Repairer) -> None:
+        self.policy, self.repairer = policy, repairer
+        self.last_info: dict[str, Any] = {}
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        action, self.last_info = self.repairer.repair(obs, self.policy(obs))
+        return action
+
+
+class RepairWrapper(gym.Wrapper):
+    """Repairs each action given the observation it answers, for any gymnasium env with
+    Box spaces; the repairer's info is in ``info["repair"]``."""
+
+    def __init__(self, env: gym.Env, repairer: Repairer) -> None:
+        super().__init__(env)
+        for name, space in (("observation", env.observation_space), ("action", env.action_space)):
+            if not isinstance(space, gym.spaces.Box):
+                raise TypeError(f"RepairWrapper needs Box spaces; the {name} space is {space}")
+        predictor = getattr(repairer, "predictor", None)
+        if predictor is not None:
+            predictor.check(np.zeros(env.observation_space.shape), np.zeros(env.action_space.shape))
+        self.repairer = repairer
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs):
+        self._obs, info = self.env.reset(**kwargs)
+        return self._obs, info
+
+    def step(self, action):
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        repaired, repair_info = self.repairer.repair(self._obs, action)
+        self._obs, reward, terminated, truncated, info = self.env.step(repaired.astype(self.env.action_space.dtype))
+        return self._obs, reward, terminated, truncated, {**info, "repair": repair_info}
