@@ -16,6 +16,10 @@ from mortar_bench.tasks.stl import describe
 EXIT_USAGE = 2
 
 
+class UsageError(ValueError):
+    """Bad command-line input that argparse cannot see (a missing file, say)."""
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     tasks = [
         {
@@ -86,6 +90,81 @@ def _cmd_backends_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _noise(text: str) -> float | str:
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0 or 'auto', got {text!r}") from None
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0 or 'auto', got {text!r}")
+    return value
+
+
+def _cmd_collect(args: argparse.Namespace) -> int:
+    from mortar_bench.backends import get_backend
+    from mortar_bench.mortar.collect import NoiseSearchError, collect
+    from mortar_bench.policies.base import check_policy_kind
+    from mortar_bench.tasks import get_task
+
+    get_task(args.task)  # fail on bad names before any worker starts
+    check_policy_kind(args.policy)
+    get_backend(args.backend)
+    out = args.out or f".cache/datasets/{args.backend}_{args.task}_{args.policy}.npz"
+    try:
+        dataset = collect(args.backend, args.task, args.policy, args.trajectories, args.noise, args.seed,
+                          args.jobs, progress=sys.stderr.isatty())
+    except NoiseSearchError as err:
+        print(f"mortar-bench: error: {err}", file=sys.stderr)
+        return 1
+    path = dataset.save(out)
+    report = {"dataset": str(path), "sigma": dataset.meta["sigma"], "noise_search": dataset.meta["noise_search"],
+              "dropped_sim_errors": dataset.meta["dropped_sim_errors"], **dataset.summary()}
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(f"wrote {path}: {report['trajectories']} trajectories, {report['pairs']} pairs, noise σ = {report['sigma']:.3g}")
+        for spec in dataset.scores:
+            s = report[spec]
+            print(f"  {spec:<9} noisy success {s['success_rate']:.2f}, score {s['score_mean']:+.4f} ± {s['score_std']:.4f}")
+    return 0
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from mortar_bench.mortar import Dataset, LabelBalanceError, fit
+
+    path = Path(args.dataset)
+    if not path.exists():
+        raise UsageError(f"dataset {path} does not exist; make one with `mortar-bench collect`")
+    dataset = Dataset.load(path)
+    specs = list(dataset.scores) if args.spec == "all" else [args.spec]
+    for spec in specs:
+        if spec not in dataset.scores:
+            raise UsageError(f"dataset has no {spec!r} scores; choose one of: {', '.join(dataset.scores)}, all")
+    reports = {}
+    for spec in specs:
+        try:
+            trained = fit(dataset, spec, seed=args.seed, progress=sys.stderr.isatty())
+        except LabelBalanceError as err:
+            print(f"mortar-bench: error: {err}", file=sys.stderr)
+            return 1
+        out = Path(args.out_dir) / f"{path.stem}_{spec}.pt"
+        trained.save(out)
+        reports[spec] = {"predictor": str(out), **trained.meta["test_metrics"], "epochs": trained.meta["epochs"],
+                         "psi_max": trained.meta["psi_max"]}
+    if args.json:
+        print(json.dumps({"dataset": str(path), "specs": reports}))
+    else:
+        print(f"{'spec':<9} {'accuracy':>8} {'F1':>6} {'AUC':>6} {'MSE':>9} {'unsafe→safe':>11}  predictor")
+        for spec, r in reports.items():
+            print(f"{spec:<9} {r['accuracy']:8.3f} {r['f1']:6.3f} {r['roc_auc']:6.3f} {r['mse']:9.2e} "
+                  f"{r['unsafe_predicted_safe']:11.3f}  {r['predictor']}")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -119,6 +198,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--benchmarks", default="results/benchmarks/step_speed.json",
                    help="pytest-benchmark JSON whose speed figures go in the report")
     p.set_defaults(func=_cmd_backends_report)
+
+    p = sub.add_parser("collect", help="noisy rollouts of a policy, every (s, a) labelled with its trajectory's STL score")
+    p.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
+    p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
+    p.add_argument("--policy", default="scripted", help=f"one of: {', '.join(POLICY_KINDS)} (default: scripted)")
+    p.add_argument("--trajectories", type=_positive_int, default=1000, help="number of trajectories (default: 1000)")
+    p.add_argument("--noise", type=_noise, default="auto",
+                   help="action-noise σ, or 'auto' to find σ giving 0.4-0.8 noisy success (default: auto)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first trajectory (default: 0)")
+    p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
+    p.add_argument("--out", help="dataset file (default: .cache/datasets/BACKEND_TASK_POLICY.npz)")
+    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+    p.set_defaults(func=_cmd_collect)
+
+    p = sub.add_parser("fit", help="train the STL-score predictor on a dataset and report RQ1 metrics")
+    p.add_argument("--dataset", required=True, help="a file written by `mortar-bench collect`")
+    p.add_argument("--spec", default="all", help="standard, strict or all (default: all the dataset has)")
+    p.add_argument("--seed", type=int, default=0, help="split and training seed (default: 0)")
+    p.add_argument("--out-dir", default=".cache/predictors", help="folder for the checkpoints (default: .cache/predictors)")
+    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+    p.set_defaults(func=_cmd_fit)
     return parser
 
 
@@ -126,7 +226,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (UnknownNameError, BackendNotInstalledError) as err:
+    except (UnknownNameError, BackendNotInstalledError, UsageError) as err:
         print(f"mortar-bench: error: {err}", file=sys.stderr)
         return EXIT_USAGE
 

@@ -24,11 +24,15 @@ class RandomPolicy:
         return self.rng.uniform(-1.0, 1.0, self.action_dim).astype(np.float32)
 
 
+def check_policy_kind(kind: str) -> None:
+    if kind not in POLICY_KINDS:
+        raise UnknownNameError(f"unknown policy {kind!r}; choose one of: {', '.join(POLICY_KINDS)}")
+
+
 def make_policy(kind: str, task: TaskSpec, seed: int | None = None) -> Policy:
     from mortar_bench.policies.scripted import ScriptedController
 
+    check_policy_kind(kind)
     if kind == "scripted":
         return ScriptedController(task)
-    if kind == "random":
-        return RandomPolicy(task.action_dim, seed)
-    raise UnknownNameError(f"unknown policy {kind!r}; choose one of: {', '.join(POLICY_KINDS)}")
+    return RandomPolicy(task.action_dim, seed)
