@@ -33,27 +33,38 @@ class Trajectory:
 NOISE_CORRELATION = 0.25
 
 
-def noisy_episode(env, policy: Policy, sigma: float, seed: int, rng: np.random.Generator,
-                  score: Callable[[list, list, dict], dict[str, float]] | None = None,
-                  correlation: float = NOISE_CORRELATION, dt: float = 1 / 60) -> Trajectory:
-    """One episode of ``policy`` plus Gaussian noise, clipped to the action space.
+class NoisyPolicy:
+    """``policy`` plus Gaussian noise, clipped to [low, high]: N(0, σ²) at every step and
+    AR(1) across steps with correlation time ``correlation`` seconds (0: white noise).
+    A stand-in for a faulty controller, both to collect data and to test repair."""
 
-    The noise is N(0, σ²) at every step and AR(1) over steps with correlation time
-    ``correlation`` seconds (0 gives white noise).
+    def __init__(self, policy: Policy, sigma: float, rng: np.random.Generator, low: np.ndarray, high: np.ndarray,
+                 correlation: float = NOISE_CORRELATION, dt: float = 1 / 60) -> None:
+        self.policy, self.sigma, self.rng = policy, sigma, rng
+        self.low, self.high = np.asarray(low, np.float64), np.asarray(high, np.float64)
+        self.rho = float(np.exp(-dt / correlation)) if correlation > 0 else 0.0
+        self.noise = rng.normal(0.0, sigma, self.low.shape)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        action = np.clip(np.asarray(self.policy(obs), dtype=np.float64) + self.noise, self.low, self.high)
+        self.noise = self.rho * self.noise + np.sqrt(1.0 - self.rho**2) * self.rng.normal(0.0, self.sigma, self.low.shape)
+        return action
+
+
+Score = Callable[[list, list, dict], dict[str, float]]
+
+
+def run_episode(env, policy: Policy, seed: int, score: Score | None = None) -> Trajectory:
+    """One episode, recording every observation and executed action.
 
     ``score`` turns (observations, actions, last info) into robustness per spec; by default
     it reads ``info["robustness"]`` as :class:`~mortar_bench.env.MortarEnv` provides it, so
     any other gymnasium env with Box spaces works given its own ``score``.
     """
-    low, high = env.action_space.low, env.action_space.high
-    rho = float(np.exp(-dt / correlation)) if correlation > 0 else 0.0
-    innovation = np.sqrt(1.0 - rho**2)
-    noise = rng.normal(0.0, sigma, low.shape)
     obs, info = env.reset(seed=seed)
     observations, actions = [], []
     while True:
-        action = np.clip(np.asarray(policy(obs), dtype=np.float64) + noise, low, high)
-        noise = rho * noise + innovation * rng.normal(0.0, sigma, low.shape)
+        action = np.asarray(policy(obs), dtype=np.float64)
         observations.append(np.asarray(obs, np.float32))
         actions.append(action.astype(np.float32))
         obs, _, terminated, truncated, info = env.step(action)
@@ -61,6 +72,13 @@ def noisy_episode(env, policy: Policy, sigma: float, seed: int, rng: np.random.G
             break
     scores = info["robustness"] if score is None else score(observations, actions, info)
     return Trajectory(np.array(observations), np.array(actions), dict(scores))
+
+
+def noisy_episode(env, policy: Policy, sigma: float, seed: int, rng: np.random.Generator,
+                  score: Score | None = None, dt: float = 1 / 60) -> Trajectory:
+    """:func:`run_episode` of ``policy`` under :class:`NoisyPolicy` noise."""
+    noisy = NoisyPolicy(policy, sigma, rng, env.action_space.low, env.action_space.high, dt=dt)
+    return run_episode(env, noisy, seed, score)
 
 
 @dataclass(frozen=True)
@@ -115,7 +133,7 @@ class NoiseSearchError(RuntimeError):
     """No noise level puts the noisy policy's success inside the target band."""
 
 
-def find_noise(backend: str, task: str, policy: str, band: tuple[float, float] = (0.4, 0.8), pilot: int = 40,
+def find_noise(backend: str, task: str, policy: str, band: tuple[float, float] = (0.4, 0.8), pilot: int = 100,
                jobs: int = 1, progress: bool = False, spec: str = "standard") -> tuple[float, list[dict[str, float]]]:
     """σ whose noisy standard-spec success lies in ``band`` (paper Table 3: 0.4–0.8).
 

@@ -3,9 +3,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from mortar_bench.tasks.spec import Feature, SimState
+from mortar_bench.tasks.spec import CONTROL_HZ, HORIZON, Feature, SimState
 
+EPISODE_SECONDS = HORIZON / CONTROL_HZ
+
+#: Robot block of every observation. ``time`` (fraction of the 5 s episode elapsed) is
+#: part of the state of a time-bounded task: whether "eventually" can still be met, or
+#: how long "always" must still hold, depends on it, for the policy and for M(s, a).
 ROBOT_FEATURES: tuple[Feature, ...] = (
+    Feature("time", 1, lambda s: np.array([s.time / EPISODE_SECONDS])),
     Feature("tcp_pos", 3, lambda s: s.tcp_pos),
     Feature("tcp_vel", 3, lambda s: s.tcp_vel),
     Feature("finger_width", 1, lambda s: np.array([s.finger_width * 10.0])),

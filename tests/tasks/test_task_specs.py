@@ -55,7 +55,8 @@ def test_reset_distribution_is_seeded_and_in_range(task):
 
 def test_feature_slices_tile_the_observation():
     task = TASKS["cube_stack"]
-    assert task.feature_slice("tcp_pos") == slice(0, 3)
+    assert task.feature_slice("time") == slice(0, 1)
+    assert task.feature_slice("tcp_pos") == slice(1, 4)
     assert task.feature_slice("cube_minus_target").stop == task.obs_dim
     with pytest.raises(KeyError, match="features"):
         task.feature_slice("nope")

@@ -1,0 +1,110 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from mortar_bench.mortar import MortarRepairer, RepairedPolicy, RepairWrapper, TorchMortarRepairer, fit
+from tests.mortar.synthetic import synthetic_dataset
+
+
+@pytest.fixture(scope="module")
+def trained():
+    return fit(synthetic_dataset(), seed=0, max_epochs=40)
+
+
+@pytest.fixture(scope="module")
+def fast(trained):
+    return MortarRepairer(trained.fast())
+
+
+def random_pairs(n, seed=1):
+    rng = np.random.default_rng(seed)
+    obs = rng.normal(0, 0.5, (n, 5))
+    obs[:, 0] = rng.uniform(-1.2, 0.6, n)  # mostly unsafe to mostly safe
+    return obs, rng.uniform(-1, 1, (n, 3))
+
+
+def test_fast_path_matches_torch_autograd(trained, fast):
+    reference = TorchMortarRepairer(trained.model.double(), trained.meta)
+    obs, act = random_pairs(300)
+    repaired = 0
+    for o, a in zip(obs, act):
+        x, ix = fast.repair(o, a)
+        y, iy = reference.repair(o, a)
+        np.testing.assert_allclose(x, y, atol=1e-5)
+        assert ix["repaired"] == iy["repaired"]
+        assert ix["psi_after"] == pytest.approx(iy["psi_after"], abs=1e-5)
+        repaired += ix["repaired"]
+    assert 30 < repaired < 270  # both branches exercised
+
+
+def test_batch_gives_the_single_pair_results(fast):
+    obs, act = random_pairs(200, seed=2)
+    batch, info = fast.repair_batch(obs, act)
+    for i in range(len(obs)):
+        single, sinfo = fast.repair(obs[i], act[i])
+        np.testing.assert_array_equal(batch[i], single)
+        assert info["repaired"][i] == sinfo["repaired"]
+        assert info["model_evals"][i] == sinfo["model_evals"]
+        assert info["psi_after"][i] == pytest.approx(sinfo["psi_after"])
+
+
+def test_safe_actions_pass_unchanged_after_one_evaluation(fast):
+    obs = np.array([1.0, 0, 0, 0, 0])
+    action = np.array([0.3, -0.2, 0.1])
+    out, info = fast.repair(obs, action)
+    assert not info["repaired"] and info["model_evals"] == 1 and info["seconds"] > 0
+    np.testing.assert_array_equal(out, action)
+
+
+def test_repair_raises_the_prediction_within_bounds(fast):
+    obs, act = random_pairs(300, seed=4)
+    out, info = fast.repair_batch(obs, act)
+    r = info["repaired"]
+    assert r.any()
+    # sign steps and the final clip guarantee no increase for a single pair, but on a
+    # smooth model nearly all repaired pairs gain
+    assert np.mean(info["psi_after"][r] > info["psi_before"][r]) > 0.9
+    assert np.all(out[r] >= np.asarray(fast.a_min) - 1e-12) and np.all(out[r] <= np.asarray(fast.a_max) + 1e-12)
+    # at most 3 BIM steps of 0.1 per dimension
+    assert np.all(np.abs(out[r] - act[r]) <= 0.3 + 1e-9)
+    assert np.all(info["model_evals"][r] <= 5)
+
+
+def test_nan_is_refused_before_it_reaches_a_simulator(fast):
+    with pytest.raises(ValueError, match="action contains NaN"):
+        fast.repair(np.zeros(5), np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match="observation contains NaN"):
+        fast.repair(np.full(5, np.inf), np.zeros(3))
+
+
+def test_repaired_policy_wraps_any_callable(fast):
+    policy = RepairedPolicy(lambda obs: np.array([-1.0, -1.0, -1.0]), fast)
+    out = policy(np.array([-0.5, 0, 0, 0, 0]))
+    assert out.shape == (3,) and policy.last_info["repaired"]
+
+
+class FiveByThree(gym.Env):
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (5,), np.float64)
+    action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.array([-0.5, 0, 0, 0, 0]), {}
+
+    def step(self, action):
+        self.last_action = action
+        return np.array([-0.5, 0, 0, 0, 0]), 0.0, False, False, {}
+
+
+def test_env_wrapper_repairs_with_the_current_observation(fast):
+    env = RepairWrapper(FiveByThree(), fast)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([-1.0, -1.0, -1.0], np.float32))
+    assert info["repair"]["repaired"]
+    assert env.unwrapped.last_action.dtype == np.float32
+    assert not np.allclose(env.unwrapped.last_action, -1.0)
+
+
+def test_env_wrapper_refuses_mismatched_spaces(fast):
+    with pytest.raises(ValueError, match="expects obs"):
+        RepairWrapper(gym.make("Pendulum-v1"), fast)
