@@ -37,6 +37,13 @@ def test_fast_path_matches_torch_autograd(trained, fast):
     assert 30 < repaired < 270  # both branches exercised
 
 
+def test_batched_prediction_matches_single_pairs(trained):
+    obs, act = random_pairs(100, seed=5)
+    fast = trained.fast()
+    single = np.array([fast.predict(o, a) for o, a in zip(obs, act)])
+    np.testing.assert_allclose(fast.predict(obs, act), single, rtol=1e-5, atol=1e-5)
+
+
 def test_batch_gives_the_single_pair_results(fast):
     obs, act = random_pairs(200, seed=2)
     batch, info = fast.repair_batch(obs, act)

@@ -1,0 +1,80 @@
+"""MORTAR's per-step cost on one core (issue: MORTAR). Targets: monitor-only step (a safe
+action, one prediction) median <= 20 us; repaired step (3 BIM iterations) median <= 100 us;
+batched prediction of 4096 pairs >= 1,000,000 pairs/s. The torch-autograd implementation of
+the same repair is timed in the same run as the baseline."""
+import time
+
+import numpy as np
+import pytest
+import torch
+from threadpoolctl import threadpool_limits
+
+from mortar_bench.mortar import MortarRepairer, TorchMortarRepairer, fit
+from tests.mortar.synthetic import synthetic_dataset
+
+OBS_DIM = 18  # the largest observation among the tasks (cube_stack, peg_in_hole)
+
+
+@pytest.fixture(scope="module")
+def trained():
+    return fit(synthetic_dataset(trajectories=100, length=20, obs_dim=OBS_DIM), max_epochs=5)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_core():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    with threadpool_limits(1):
+        yield
+    torch.set_num_threads(threads)
+
+
+def _pair(repairer, want_evals):
+    """An (obs, action) pair whose repair takes ``want_evals`` model evaluations."""
+    rng = np.random.default_rng(0)
+    for _ in range(100_000):
+        obs = rng.normal(0, 0.5, OBS_DIM)
+        obs[0] = rng.uniform(-1.5, 1.0)
+        act = rng.uniform(-1, 1, 3)
+        if repairer.repair(obs, act)[1]["model_evals"] == want_evals:
+            return obs, act
+    raise AssertionError(f"no pair needing {want_evals} evaluations")
+
+
+def test_monitor_only_step(benchmark, trained):
+    repairer = MortarRepairer(trained.fast())
+    obs, act = _pair(repairer, 1)
+    benchmark(repairer.repair, obs, act)
+    median_us = benchmark.stats.stats.median * 1e6
+    benchmark.extra_info["median_us"] = median_us
+    assert median_us <= 20
+
+
+def test_repaired_step_against_torch_autograd(benchmark, trained):
+    repairer = MortarRepairer(trained.fast())
+    obs, act = _pair(repairer, 5)  # 1 check + 3 BIM steps + the clipped result
+    baseline = TorchMortarRepairer(trained.model, trained.meta)
+    for _ in range(20):
+        baseline.repair(obs, act)
+    times = []
+    for _ in range(300):
+        start = time.perf_counter()
+        baseline.repair(obs, act)
+        times.append(time.perf_counter() - start)
+    benchmark(repairer.repair, obs, act)
+    median_us = benchmark.stats.stats.median * 1e6
+    torch_us = float(np.median(times)) * 1e6
+    benchmark.extra_info.update(median_us=median_us, torch_autograd_us=torch_us, speedup=torch_us / median_us)
+    print(f"\nrepaired step: {median_us:.1f} us, torch autograd {torch_us:.0f} us ({torch_us / median_us:.0f}x)")
+    assert median_us <= 100
+
+
+def test_batched_prediction_throughput(benchmark, trained):
+    fast = trained.fast()
+    rng = np.random.default_rng(0)
+    obs, act = rng.normal(size=(4096, OBS_DIM)).astype(np.float32), rng.uniform(-1, 1, (4096, 3)).astype(np.float32)
+    benchmark(fast.predict, obs, act)
+    rate = 4096 / benchmark.stats.stats.median
+    benchmark.extra_info["pairs_per_second"] = rate
+    print(f"\nbatched prediction: {rate:,.0f} pairs/s")
+    assert rate >= 1_000_000
