@@ -9,6 +9,7 @@ from typing import Sequence
 
 from mortar_bench import __version__
 from mortar_bench.backends import BackendNotInstalledError, backend_entries
+from mortar_bench.mortar.repair import ALPHA
 from mortar_bench.policies.base import POLICY_KINDS
 from mortar_bench.tasks import TASKS, UnknownNameError
 from mortar_bench.tasks.stl import describe
@@ -165,6 +166,24 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_repair_eval(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from mortar_bench.mortar.evaluate import evaluate_repair
+
+    if not Path(args.predictor).exists():
+        raise UsageError(f"predictor {args.predictor} does not exist; train one with `mortar-bench fit`")
+    report = evaluate_repair(args.predictor, args.episodes, args.alpha, args.noise, args.jobs, args.seed)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(f"{report['task']} ({report['backend']}), {report['policy']} policy with noise σ = {report['sigma']:.3g}, "
+              f"{report['episodes']} episodes, {report['spec']} spec, α = {report['alpha']:g}")
+        print(f"  success without repair {report['success_original']:.2f}, with MORTAR {report['success_repaired']:.2f}")
+        print(f"  repaired {report['repair_rate']:.1%} of steps, {report['repair_seconds_per_step'] * 1e6:.0f} µs per step")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -219,6 +238,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-dir", default=".cache/predictors", help="folder for the checkpoints (default: .cache/predictors)")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
     p.set_defaults(func=_cmd_fit)
+
+    p = sub.add_parser("repair-eval", help="success of the noisy policy without and with MORTAR, on the same noise")
+    p.add_argument("--predictor", required=True, help="a checkpoint written by `mortar-bench fit`")
+    p.add_argument("--episodes", type=_positive_int, default=100, help="episodes (default: 100)")
+    p.add_argument("--alpha", type=float, default=ALPHA, help=f"patch scale α (default: {ALPHA:g})")
+    p.add_argument("--noise", type=float, default=None, help="noise σ (default: the predictor's dataset σ)")
+    p.add_argument("--seed", type=int, default=0, help="offset of the evaluation seeds (default: 0)")
+    p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
+    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+    p.set_defaults(func=_cmd_repair_eval)
     return parser
 
 

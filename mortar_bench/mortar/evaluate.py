@@ -1,0 +1,86 @@
+"""Does repair help? The noisy (faulty) policy with and without MORTAR on the same seeds
+and the same noise, so the difference is the repair's alone."""
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: evaluation episodes start here, apart from dataset and noise-search seeds
+EVAL_SEED_OFFSET = 2_000_000
+
+
+@dataclass(frozen=True)
+class _Job:
+    predictor: str
+    backend: str
+    task: str
+    policy: str
+    sigma: float
+    alpha: float
+    seeds: tuple[int, ...]
+
+
+def _run(job: _Job) -> list[dict[str, Any]]:
+    from mortar_bench.env import MortarEnv
+    from mortar_bench.mortar.collect import NoisyPolicy, run_episode
+    from mortar_bench.mortar.predictor import TrainedPredictor
+    from mortar_bench.mortar.repair import MortarRepairer, RepairedPolicy
+    from mortar_bench.policies import make_policy
+
+    trained = TrainedPredictor.load(job.predictor)
+    spec = trained.meta["spec"]
+    repairer = MortarRepairer(trained.fast(), alpha=job.alpha)
+    env = MortarEnv(job.task, backend=job.backend)
+    rows = []
+    for seed in job.seeds:
+        row: dict[str, Any] = {"seed": seed}
+        for repaired in (False, True):
+            faulty = NoisyPolicy(make_policy(job.policy, env.task, seed=seed), job.sigma,
+                                 np.random.default_rng([EVAL_SEED_OFFSET, seed]), env.action_space.low,
+                                 env.action_space.high, dt=env.task.dt)
+            policy = RepairedPolicy(faulty, repairer) if repaired else faulty
+            repairs = []
+            if repaired:
+                inner = policy
+
+                def policy(obs, inner=inner):  # count repairs and their cost
+                    action = inner(obs)
+                    repairs.append((inner.last_info["repaired"], inner.last_info["seconds"]))
+                    return action
+
+            score = run_episode(env, policy, seed).scores[spec]
+            key = "repaired" if repaired else "original"
+            row[key] = score
+            if repaired:
+                row["repair_rate"] = float(np.mean([r for r, _ in repairs]))
+                row["repair_seconds_per_step"] = float(np.mean([t for _, t in repairs]))
+        rows.append(row)
+    env.close()
+    return rows
+
+
+def evaluate_repair(predictor: str, episodes: int, alpha: float, sigma: float | None = None, jobs: int = 1,
+                    seed: int = 0) -> dict[str, Any]:
+    """Success of the noisy policy the predictor was trained for, without and with repair."""
+    from mortar_bench.mortar.predictor import TrainedPredictor
+
+    meta = TrainedPredictor.load(predictor).meta
+    sigma = float(meta["sigma"]) if sigma is None else sigma
+    seeds = [EVAL_SEED_OFFSET + seed + i for i in range(episodes)]
+    chunks = [tuple(seeds[i::jobs]) for i in range(jobs) if seeds[i::jobs]]
+    job = lambda s: _Job(predictor, meta["backend"], meta["task"], meta["policy"], sigma, alpha, s)  # noqa: E731
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        rows = sorted((r for rs in pool.map(_run, [job(c) for c in chunks]) for r in rs), key=lambda r: r["seed"])
+    original = np.array([r["original"] for r in rows])
+    repaired = np.array([r["repaired"] for r in rows])
+    return {
+        "predictor": predictor, "backend": meta["backend"], "task": meta["task"], "policy": meta["policy"],
+        "spec": meta["spec"], "sigma": sigma, "alpha": alpha, "episodes": episodes,
+        "success_original": float(np.mean(original > 0)), "success_repaired": float(np.mean(repaired > 0)),
+        "robustness_original": float(np.mean(original)), "robustness_repaired": float(np.mean(repaired)),
+        "repair_rate": float(np.mean([r["repair_rate"] for r in rows])),
+        "repair_seconds_per_step": float(np.mean([r["repair_seconds_per_step"] for r in rows])),
+    }

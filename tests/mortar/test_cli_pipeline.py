@@ -1,0 +1,76 @@
+"""collect -> fit -> repair-eval from the command line, as a user runs them (small sizes)."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from mortar_bench.mortar import Dataset, TrainedPredictor
+from mortar_bench.mortar.collect import find_noise
+
+
+def cli(*args):
+    proc = subprocess.run([sys.executable, "-m", "mortar_bench.cli", *args], capture_output=True, text=True)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "peg.npz"
+    code, out, err = cli("collect", "--task", "peg_in_hole", "--trajectories", "30", "--noise", "0.3",
+                         "--jobs", "2", "--out", str(path), "--json")
+    assert code == 0, err
+    report = json.loads(out)
+    assert report["trajectories"] == 30 and report["pairs"] == 30 * 300 and report["sigma"] == 0.3
+    return path
+
+
+def test_dataset_metadata(dataset):
+    ds = Dataset.load(dataset)
+    assert ds.meta["backend"] == "mujoco" and ds.meta["task"] == "peg_in_hole" and ds.meta["sigma"] == 0.3
+    assert ds.meta["seeds"] == [0, 29] and ds.meta["specs"] == ["standard"]
+    assert ds.meta["code_version"].startswith("0.1.0")
+    assert 0 < ds.meta["summary"]["standard"]["success_rate"] < 1
+
+
+def test_collection_is_reproducible(dataset, tmp_path):
+    again = tmp_path / "again.npz"
+    code, _, err = cli("collect", "--task", "peg_in_hole", "--trajectories", "30", "--noise", "0.3",
+                       "--jobs", "1", "--out", str(again), "--json")
+    assert code == 0, err
+    a, b = Dataset.load(dataset), Dataset.load(again)
+    assert (a.obs == b.obs).all() and (a.scores["standard"] == b.scores["standard"]).all()
+
+
+def test_fit_then_repair_eval(dataset, tmp_path):
+    code, out, err = cli("fit", "--dataset", str(dataset), "--out-dir", str(tmp_path), "--json")
+    assert code == 0, err
+    report = json.loads(out)["specs"]["standard"]
+    for key in ("accuracy", "f1", "mse", "roc_auc", "unsafe_predicted_safe"):
+        assert key in report
+    meta = TrainedPredictor.load(report["predictor"]).meta
+    assert meta["task"] == "peg_in_hole" and meta["psi_max"] > 0
+    code, out, err = cli("repair-eval", "--predictor", report["predictor"], "--episodes", "4", "--jobs", "2", "--json")
+    assert code == 0, err
+    result = json.loads(out)
+    assert result["episodes"] == 4 and 0 <= result["success_repaired"] <= 1 and result["sigma"] == 0.3
+
+
+def test_fit_refuses_one_class_data(tmp_path):
+    path = tmp_path / "clean.npz"
+    code, _, err = cli("collect", "--task", "ball_catch", "--trajectories", "4", "--noise", "0", "--out", str(path))
+    assert code == 0, err
+    code, _, err = cli("fit", "--dataset", str(path), "--out-dir", str(tmp_path))
+    assert code == 1 and "raise the noise" in err
+
+
+def test_bad_inputs_exit_2():
+    assert cli("fit", "--dataset", "/nonexistent.npz")[0] == 2
+    code, _, err = cli("collect", "--task", "peg_in_hole", "--policy", "ppo")
+    assert code == 2 and "unknown policy 'ppo'" in err
+
+
+def test_noise_search_lands_in_the_band():
+    sigma, curve = find_noise("mujoco", "peg_in_hole", "scripted", pilot=12, jobs=2)
+    assert 0.4 <= curve[-1]["success_rate"] <= 0.8 and curve[-1]["sigma"] == sigma
+    assert curve[0] == {"sigma": 0.0, "success_rate": 1.0}
