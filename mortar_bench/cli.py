@@ -184,6 +184,20 @@ def _cmd_repair_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_rq1_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from mortar_bench.io import write_atomic
+    from mortar_bench.report.rq1 import render_rq1
+
+    folder = Path(args.folder)
+    if not any(folder.glob("*_fit.json")):
+        raise UsageError(f"no *_fit.json files in {folder}; run `make rq1` first")
+    path = write_atomic(args.out, render_rq1(folder))
+    print(f"wrote {path}")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -248,6 +262,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
     p.set_defaults(func=_cmd_repair_eval)
+
+    p = sub.add_parser("rq1-report", help="RQ1 table from collect/fit JSON files")
+    p.add_argument("--folder", default="results/rq1", help="folder of BACKEND_TASK_{collect,fit}.json (default: results/rq1)")
+    p.add_argument("--out", default="results/rq1.md", help="markdown file to write (default: results/rq1.md)")
+    p.set_defaults(func=_cmd_rq1_report)
     return parser
 
 
