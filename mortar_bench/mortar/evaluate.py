@@ -42,21 +42,10 @@ def _run(job: _Job) -> list[dict[str, Any]]:
                                  np.random.default_rng([EVAL_SEED_OFFSET, seed]), env.action_space.low,
                                  env.action_space.high, dt=env.task.dt)
             policy = RepairedPolicy(faulty, repairer) if repaired else faulty
-            repairs = []
+            row["repaired" if repaired else "original"] = run_episode(env, policy, seed).scores[spec]
             if repaired:
-                inner = policy
-
-                def policy(obs, inner=inner):  # count repairs and their cost
-                    action = inner(obs)
-                    repairs.append((inner.last_info["repaired"], inner.last_info["seconds"]))
-                    return action
-
-            score = run_episode(env, policy, seed).scores[spec]
-            key = "repaired" if repaired else "original"
-            row[key] = score
-            if repaired:
-                row["repair_rate"] = float(np.mean([r for r, _ in repairs]))
-                row["repair_seconds_per_step"] = float(np.mean([t for _, t in repairs]))
+                row["repair_rate"] = policy.repairs / policy.calls
+                row["repair_seconds_per_step"] = policy.seconds / policy.calls
         rows.append(row)
     env.close()
     return rows

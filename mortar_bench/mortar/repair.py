@@ -154,15 +154,20 @@ class TorchMortarRepairer:
 
 
 class RepairedPolicy:
-    """``policy`` with every action passed through ``repairer``; ``last_info`` keeps the
-    repairer's info of the latest call."""
+    """``policy`` with every action passed through ``repairer``. ``last_info`` keeps the
+    repairer's info of the latest call; ``calls``, ``repairs`` and ``seconds`` add up."""
 
     def __init__(self, policy: Policy, repairer: Repairer) -> None:
         self.policy, self.repairer = policy, repairer
         self.last_info: dict[str, Any] = {}
+        self.calls = self.repairs = 0
+        self.seconds = 0.0
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         action, self.last_info = self.repairer.repair(obs, self.policy(obs))
+        self.calls += 1
+        self.repairs += bool(self.last_info["repaired"])
+        self.seconds += self.last_info["seconds"]
         return action
 
 
