@@ -10,11 +10,13 @@ from typing import Sequence
 from mortar_bench import __version__
 from mortar_bench.backends import BackendNotInstalledError, backend_entries
 from mortar_bench.mortar.repair import ALPHA
+from mortar_bench.policies.zoo import PolicyFileError
 from mortar_bench.policies.base import POLICY_KINDS
 from mortar_bench.tasks import TASKS, UnknownNameError
 from mortar_bench.tasks.stl import describe
 
 EXIT_USAGE = 2
+ZOO_EVAL_EPISODES = 100
 
 
 class UsageError(ValueError):
@@ -59,7 +61,13 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     from mortar_bench.rollout import summarise, timed_rollout
 
     env = MortarEnv(args.task, backend=args.backend)
-    policy = make_policy(args.policy, env.task, seed=args.seed)
+    if args.trust_policy:
+        from mortar_bench.policies.zoo import load_trusted_policy
+
+        policy = load_trusted_policy(args.trust_policy, args.algo)
+        args.policy = f"file:{args.trust_policy}"
+    else:
+        policy = make_policy(args.policy, env.task, seed=args.seed, backend=args.backend)
     episodes, steps_per_second = timed_rollout(env, policy, args.episodes, args.seed, progress=sys.stderr.isatty())
     env.close()
     summary = summarise(episodes)
@@ -198,6 +206,50 @@ def _cmd_rq1_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from mortar_bench.backends import get_backend
+    from mortar_bench.env import MortarEnv
+    from mortar_bench.policies.hyperparams import hyperparameters
+    from mortar_bench.policies.train import train
+    from mortar_bench.policies.zoo import add_to_zoo, load_trusted_policy
+    from mortar_bench.rollout import run_episodes, summarise
+
+    hyperparameters(args.algo, args.task)  # fail on bad names before workers start
+    get_backend(args.backend)
+    run = train(args.backend, args.task, args.algo, args.steps, args.seed, args.envs, args.resume,
+                progress=sys.stderr.isatty())
+    env = MortarEnv(args.task, backend=args.backend)
+    policy = load_trusted_policy(run["policy"], args.algo)  # written by this very run
+    summary = summarise(run_episodes(env, policy, ZOO_EVAL_EPISODES, seed=0, progress=sys.stderr.isatty()))
+    env.close()
+    evaluation = {"eval_episodes": ZOO_EVAL_EPISODES, "eval_seeds": [0, ZOO_EVAL_EPISODES - 1],
+                  "success_standard": summary["standard"]["success_rate"],
+                  "success_strict": summary["strict"]["success_rate"] if "strict" in summary else None}
+    report = {**{k: v for k, v in run.items() if k != "hyperparameters"}, **evaluation}
+    if args.add_to_zoo:
+        report["zoo_row"] = add_to_zoo(run, args.backend, args.task, args.algo, evaluation, args.note)
+    print(json.dumps(report, indent=None if args.json else 1))
+    return 0
+
+
+def _cmd_zoo(args: argparse.Namespace) -> int:
+    from mortar_bench.policies.zoo import manifest
+
+    rows = manifest()
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    if not rows:
+        print("the zoo is empty; add policies with `mortar-bench train ... --add-to-zoo`")
+        return 0
+    fmt = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
+    print(f"{'backend':<9} {'task':<13} {'algo':<5} {'steps':>9} {'minutes':>7} {'standard':>8} {'strict':>6}  note")
+    for r in rows:
+        print(f"{r['backend']:<9} {r['task']:<13} {r['algo']:<5} {r['timesteps']:>9} {r['wall_seconds'] / 60:7.1f} "
+              f"{fmt(r['success_standard']):>8} {fmt(r['success_strict']):>6}  {r['note']}")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -220,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default="scripted", help=f"one of: {', '.join(POLICY_KINDS)} (default: scripted)")
     p.add_argument("--episodes", type=_positive_int, default=10, help="number of episodes (default: 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
+    p.add_argument("--trust-policy", metavar="PATH",
+                   help="load this SB3 policy zip from outside the zoo (it is a pickle: only files you trust)")
+    p.add_argument("--algo", default="ppo", help="algorithm of --trust-policy: ppo or trpo (default: ppo)")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
     p.set_defaults(func=_cmd_rollout)
 
@@ -267,6 +322,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--folder", default="results/rq1", help="folder of BACKEND_TASK_{collect,fit}.json (default: results/rq1)")
     p.add_argument("--out", default="results/rq1.md", help="markdown file to write (default: results/rq1.md)")
     p.set_defaults(func=_cmd_rq1_report)
+
+    p = sub.add_parser("train", help="train a PPO or TRPO controller (checkpointed, resumable)")
+    p.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
+    p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
+    p.add_argument("--algo", required=True, help="ppo or trpo")
+    p.add_argument("--steps", type=_positive_int, help="environment steps (default: the hyper-parameter file's)")
+    p.add_argument("--seed", type=int, default=0, help="training seed (default: 0)")
+    p.add_argument("--envs", type=_positive_int, help="parallel environments (default: the hyper-parameter file's)")
+    p.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
+    p.add_argument("--add-to-zoo", action="store_true", help="copy the result into the zoo and its manifest")
+    p.add_argument("--note", default="", help="note for the manifest row")
+    p.add_argument("--json", action="store_true", help="print one JSON object on one line")
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("zoo", help="the shipped trained policies and their measured success")
+    p.add_argument("--json", action="store_true", help="print the manifest as JSON")
+    p.set_defaults(func=_cmd_zoo)
     return parser
 
 
@@ -274,7 +346,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (UnknownNameError, BackendNotInstalledError, UsageError) as err:
+    except (UnknownNameError, BackendNotInstalledError, UsageError, PolicyFileError) as err:
         print(f"mortar-bench: error: {err}", file=sys.stderr)
         return EXIT_USAGE
 

@@ -98,7 +98,7 @@ def _run_chunk(chunk: _Chunk) -> list[Trajectory]:
     env = MortarEnv(chunk.task, backend=chunk.backend)
     out = []
     for seed in chunk.seeds:
-        policy = make_policy(chunk.policy, env.task, seed=seed)
+        policy = make_policy(chunk.policy, env.task, seed=seed, backend=chunk.backend)
         rng = np.random.default_rng([chunk.noise_seed, seed])
         out.append(noisy_episode(env, policy, chunk.sigma, seed, rng, dt=env.task.dt))
     env.close()

@@ -38,7 +38,7 @@ def _run(job: _Job) -> list[dict[str, Any]]:
     for seed in job.seeds:
         row: dict[str, Any] = {"seed": seed}
         for repaired in (False, True):
-            faulty = NoisyPolicy(make_policy(job.policy, env.task, seed=seed), job.sigma,
+            faulty = NoisyPolicy(make_policy(job.policy, env.task, seed=seed, backend=job.backend), job.sigma,
                                  np.random.default_rng([EVAL_SEED_OFFSET, seed]), env.action_space.low,
                                  env.action_space.high, dt=env.task.dt)
             policy = RepairedPolicy(faulty, repairer) if repaired else faulty

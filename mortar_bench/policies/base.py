@@ -10,7 +10,7 @@ from mortar_bench.tasks.spec import TaskSpec
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
-POLICY_KINDS = ("scripted", "random")
+POLICY_KINDS = ("scripted", "random", "zoo:ppo", "zoo:trpo")
 
 
 class RandomPolicy:
@@ -29,10 +29,15 @@ def check_policy_kind(kind: str) -> None:
         raise UnknownNameError(f"unknown policy {kind!r}; choose one of: {', '.join(POLICY_KINDS)}")
 
 
-def make_policy(kind: str, task: TaskSpec, seed: int | None = None) -> Policy:
-    from mortar_bench.policies.scripted import ScriptedController
-
+def make_policy(kind: str, task: TaskSpec, seed: int | None = None, backend: str = "mujoco") -> Policy:
+    """``scripted``, ``random`` (seeded), or ``zoo:ALGO``, the zoo's policy for ``backend``."""
     check_policy_kind(kind)
     if kind == "scripted":
+        from mortar_bench.policies.scripted import ScriptedController
+
         return ScriptedController(task)
-    return RandomPolicy(task.action_dim, seed)
+    if kind == "random":
+        return RandomPolicy(task.action_dim, seed)
+    from mortar_bench.policies.zoo import load_zoo_policy
+
+    return load_zoo_policy(backend, task.name, kind.split(":", 1)[1])

@@ -33,7 +33,7 @@ def run_cell(cell: Cell) -> dict[str, Any]:
     from mortar_bench.rollout import summarise, timed_rollout
 
     env = MortarEnv(cell.task, backend=cell.backend)
-    policy = make_policy(cell.policy, env.task, seed=cell.seed)
+    policy = make_policy(cell.policy, env.task, seed=cell.seed, backend=cell.backend)
     episodes, rate = timed_rollout(env, policy, cell.episodes, cell.seed, progress=False)
     env.close()
     return {**cell.__dict__, "steps_per_second": rate, "specs": summarise(episodes)}

@@ -1,0 +1,146 @@
+"""Train PPO (stable-baselines3) or TRPO (sb3-contrib) on a task x backend, with
+checkpoints that ``--resume`` picks up and a final seeded evaluation."""
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mortar_bench.io import write_atomic
+from mortar_bench.policies.hyperparams import hyperparameters
+
+CHECKPOINT_EVERY = 50_000  # environment steps
+
+
+def algorithm_class(algo: str):
+    if algo == "ppo":
+        from stable_baselines3 import PPO
+
+        return PPO
+    from sb3_contrib import TRPO
+
+    return TRPO
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _make_env(task: str, backend: str):
+    from stable_baselines3.common.monitor import Monitor
+
+    from mortar_bench.env import MortarEnv
+
+    return Monitor(MortarEnv(task, backend=backend))
+
+
+def save_normalizer(venv, path: Path) -> None:
+    """VecNormalize statistics as plain arrays (VecNormalize.save would pickle them)."""
+    import io
+
+    from mortar_bench.io import write_atomic_bytes
+
+    buffer = io.BytesIO()
+    np.savez(buffer, obs_mean=venv.obs_rms.mean, obs_var=venv.obs_rms.var, obs_count=venv.obs_rms.count,
+             ret_mean=venv.ret_rms.mean, ret_var=venv.ret_rms.var, ret_count=venv.ret_rms.count,
+             clip_obs=venv.clip_obs, epsilon=venv.epsilon)
+    write_atomic_bytes(path, buffer.getvalue())
+
+
+def load_normalizer(venv, path: Path) -> None:
+    with np.load(path, allow_pickle=False) as f:
+        venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = f["obs_mean"], f["obs_var"], float(f["obs_count"])
+        venv.ret_rms.mean, venv.ret_rms.var, venv.ret_rms.count = f["ret_mean"], f["ret_var"], float(f["ret_count"])
+
+
+class Run:
+    """A training run's folder: checkpoints with checksums, normaliser, progress."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        folder.mkdir(parents=True, exist_ok=True)
+
+    @property
+    def state_file(self) -> Path:
+        return self.folder / "state.json"
+
+    def state(self) -> dict[str, Any] | None:
+        return json.loads(self.state_file.read_text()) if self.state_file.exists() else None
+
+    def save(self, model, venv, elapsed: float, name: str = "checkpoint") -> Path:
+        zip_path = self.folder / f"{name}.zip"
+        tmp = self.folder / f".{name}.tmp.zip"
+        model.save(tmp)
+        tmp.replace(zip_path)
+        save_normalizer(venv, self.folder / f"{name}_normalizer.npz")
+        state = {"timesteps": int(model.num_timesteps), "wall_seconds": elapsed, "zip": zip_path.name,
+                 "sha256": sha256(zip_path), "normalizer": f"{name}_normalizer.npz",
+                 "normalizer_sha256": sha256(self.folder / f"{name}_normalizer.npz")}
+        write_atomic(self.state_file, json.dumps(state, indent=1))
+        return zip_path
+
+    def verified_checkpoint(self) -> tuple[Path, Path, dict[str, Any]]:
+        """The last checkpoint, refused if its bytes are not the ones this run wrote."""
+        state = self.state()
+        zip_path, norm = self.folder / state["zip"], self.folder / state["normalizer"]
+        if sha256(zip_path) != state["sha256"] or sha256(norm) != state["normalizer_sha256"]:
+            raise RuntimeError(f"checkpoint in {self.folder} does not match its recorded sha256; delete the folder to restart")
+        return zip_path, norm, state
+
+
+def train(backend: str, task: str, algo: str, steps: int | None = None, seed: int = 0, n_envs: int | None = None,
+          resume: bool = False, run_dir: str | Path | None = None, progress: bool = False) -> dict[str, Any]:
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+    from tqdm import tqdm
+
+    hp = hyperparameters(algo, task)
+    total = int(steps or hp["total_timesteps"])
+    n_envs = int(n_envs or hp["n_envs"])
+    run = Run(Path(run_dir or f".cache/training/{backend}_{task}_{algo}_s{seed}"))
+    factories = [partial(_make_env, task, backend) for _ in range(n_envs)]
+    venv = SubprocVecEnv(factories) if n_envs > 1 else DummyVecEnv(factories)
+    venv.seed(seed)
+    venv = VecNormalize(venv, norm_obs=hp["normalize_observations"], norm_reward=hp["normalize_rewards"],
+                        gamma=hp["model"]["gamma"])
+    cls = algorithm_class(algo)
+    previous = run.state() if resume else None
+    elapsed_before = 0.0
+    if previous:
+        zip_path, norm, previous = run.verified_checkpoint()
+        model = cls.load(zip_path, env=venv, device="cpu")
+        load_normalizer(venv, norm)
+        elapsed_before = previous["wall_seconds"]
+    else:
+        model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **hp["model"])
+    start = time.perf_counter()
+
+    class Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, initial=self.model.num_timesteps, desc=f"{algo} {task}@{backend}",
+                            unit="step", disable=not progress)
+            self.next_checkpoint = (self.model.num_timesteps // CHECKPOINT_EVERY + 1) * CHECKPOINT_EVERY
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            if self.model.num_timesteps >= self.next_checkpoint:
+                run.save(self.model, venv, elapsed_before + time.perf_counter() - start)
+                self.next_checkpoint += CHECKPOINT_EVERY
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    remaining = total - model.num_timesteps
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=Progress(), reset_num_timesteps=previous is None)
+    wall = elapsed_before + time.perf_counter() - start
+    final = run.save(model, venv, wall, name="final")
+    venv.close()
+    return {"run_dir": str(run.folder), "policy": str(final), "timesteps": int(model.num_timesteps),
+            "wall_seconds": wall, "hyperparameters": hp, "seed": seed, "n_envs": n_envs}

@@ -1,0 +1,117 @@
+"""Trained controllers shipped with the package, and the only door through which a policy
+file is loaded.
+
+An SB3 zip holds pickled objects, so loading one can run code. A zoo file loads only if its
+sha256 matches the manifest; any other file needs ``trust=True`` (``--trust-policy PATH``).
+Once loaded, the actor network is copied into numpy: inference is a few matrix products
+and no SB3 machinery runs in the control loop."""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mortar_bench.io import write_atomic
+from mortar_bench.policies.hyperparams import ALGOS
+from mortar_bench.policies.train import algorithm_class, sha256
+from mortar_bench.tasks import UnknownNameError
+
+ZOO = Path(__file__).parent / "zoo"
+MANIFEST = ZOO / "manifest.json"
+
+
+class PolicyFileError(RuntimeError):
+    """A policy file that is missing, altered, or not trusted."""
+
+
+def manifest() -> list[dict[str, Any]]:
+    return json.loads(MANIFEST.read_text()) if MANIFEST.exists() else []
+
+
+def zoo_name(backend: str, task: str, algo: str) -> str:
+    return f"{backend}_{task}_{algo}"
+
+
+class NumpyActor:
+    """Deterministic action of an SB3 MlpPolicy: normalise, tanh MLP, mean action, clip."""
+
+    def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], obs_mean: np.ndarray, obs_var: np.ndarray,
+                 clip_obs: float, epsilon: float) -> None:
+        self.layers = layers
+        self.obs_mean, self.obs_scale = obs_mean, 1.0 / np.sqrt(obs_var + epsilon)
+        self.clip_obs = clip_obs
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = np.clip((np.asarray(obs, np.float64) - self.obs_mean) * self.obs_scale, -self.clip_obs, self.clip_obs)
+        *hidden, (w, b) = self.layers
+        for hw, hb in hidden:
+            x = np.tanh(hw @ x + hb)
+        return np.clip(w @ x + b, -1.0, 1.0).astype(np.float32)
+
+
+def _actor_from_files(zip_path: Path, normalizer: Path, algo: str) -> NumpyActor:
+    # custom_objects keeps SB3 from unpickling the schedules; the checksum guards the rest
+    model = algorithm_class(algo).load(zip_path, device="cpu", custom_objects={
+        "learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0})
+    policy = model.policy
+    linears = [m for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [policy.action_net]
+    layers = [(m.weight.detach().double().numpy(), m.bias.detach().double().numpy()) for m in linears]
+    with np.load(normalizer, allow_pickle=False) as f:
+        return NumpyActor(layers, f["obs_mean"], f["obs_var"], float(f["clip_obs"]), float(f["epsilon"]))
+
+
+def load_zoo_policy(backend: str, task: str, algo: str) -> NumpyActor:
+    """The zoo's policy for this backend, task and algorithm, after checking its files."""
+    if algo not in ALGOS:
+        raise UnknownNameError(f"unknown algorithm {algo!r}; choose one of: {', '.join(ALGOS)}")
+    name = zoo_name(backend, task, algo)
+    row = next((r for r in manifest() if zoo_name(r["backend"], r["task"], r["algo"]) == name), None)
+    retrain = (f"mortar-bench train --backend {backend} --task {task} --algo {algo} --add-to-zoo")
+    if row is None:
+        raise PolicyFileError(f"the zoo has no {algo} policy for {task} on {backend}; train one with: {retrain}")
+    for file, digest in ((row["file"], row["sha256"]), (row["normalizer"], row["normalizer_sha256"])):
+        path = ZOO / file
+        if not path.exists():
+            raise PolicyFileError(f"zoo file {path} is missing; restore it from git or re-train with: {retrain}")
+        if sha256(path) != digest:
+            raise PolicyFileError(f"zoo file {path} does not match the manifest's sha256 (altered or corrupted); "
+                                  f"refusing to load it. Restore it from git or re-train with: {retrain}")
+    return _actor_from_files(ZOO / row["file"], ZOO / row["normalizer"], algo)
+
+
+def load_trusted_policy(zip_path: str | Path, algo: str) -> NumpyActor:
+    """A policy file from outside the zoo, which the user has explicitly chosen to trust;
+    its normaliser is the ``*_normalizer.npz`` beside it."""
+    zip_path = Path(zip_path)
+    normalizer = zip_path.with_name(zip_path.stem + "_normalizer.npz")
+    for path in (zip_path, normalizer):
+        if not path.exists():
+            raise PolicyFileError(f"policy file {path} does not exist")
+    return _actor_from_files(zip_path, normalizer, algo)
+
+
+def add_to_zoo(run: dict[str, Any], backend: str, task: str, algo: str, evaluation: dict[str, Any],
+               note: str = "") -> dict[str, Any]:
+    """Copy a finished run's policy into the zoo and write its manifest row (replacing any
+    row for the same backend, task and algorithm)."""
+    name = zoo_name(backend, task, algo)
+    ZOO.mkdir(exist_ok=True)
+    src = Path(run["policy"])
+    shutil.copyfile(src, ZOO / f"{name}.zip")
+    shutil.copyfile(src.with_name(src.stem + "_normalizer.npz"), ZOO / f"{name}_normalizer.npz")
+    hp = run["hyperparameters"]
+    row = {
+        "algo": algo, "backend": backend, "task": task, "timesteps": run["timesteps"],
+        "wall_seconds": round(run["wall_seconds"], 1), "seed": run["seed"], "n_envs": run["n_envs"],
+        "hyperparameters": hp["file"], "hyperparameters_version": hp["version"],
+        "file": f"{name}.zip", "sha256": sha256(ZOO / f"{name}.zip"),
+        "normalizer": f"{name}_normalizer.npz", "normalizer_sha256": sha256(ZOO / f"{name}_normalizer.npz"),
+        **evaluation, "note": note,
+    }
+    rows = [r for r in manifest() if zoo_name(r["backend"], r["task"], r["algo"]) != name] + [row]
+    rows.sort(key=lambda r: (r["backend"], r["task"], r["algo"]))
+    write_atomic(MANIFEST, json.dumps(rows, indent=1) + "\n")
+    return row
