@@ -1,0 +1,60 @@
+"""Training, the zoo's manifest and the checksum door, on a tiny run."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from mortar_bench.policies import zoo
+from mortar_bench.policies.train import algorithm_class, train
+from mortar_bench.policies.zoo import PolicyFileError, add_to_zoo, load_trusted_policy, load_zoo_policy
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    return train("mujoco", "point_reach", "ppo", steps=1024, n_envs=1, run_dir=tmp_path_factory.mktemp("run"))
+
+
+@pytest.fixture
+def temp_zoo(tmp_path, monkeypatch):
+    monkeypatch.setattr(zoo, "ZOO", tmp_path / "zoo")
+    monkeypatch.setattr(zoo, "MANIFEST", tmp_path / "zoo" / "manifest.json")
+    return tmp_path / "zoo"
+
+
+def test_resume_continues_from_the_checkpoint(tiny_run, tmp_path):
+    more = train("mujoco", "point_reach", "ppo", steps=2048, n_envs=1, run_dir=tiny_run["run_dir"], resume=True)
+    assert more["timesteps"] >= 2048 and more["wall_seconds"] > tiny_run["wall_seconds"]
+
+
+def test_numpy_actor_matches_sb3_deterministic_actions(tiny_run):
+    actor = load_trusted_policy(tiny_run["policy"], "ppo")
+    model = algorithm_class("ppo").load(tiny_run["policy"], device="cpu")
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        obs = rng.normal(0, 1, 14).astype(np.float32)
+        normalised = np.clip((obs - actor.obs_mean) * actor.obs_scale, -actor.clip_obs, actor.clip_obs)
+        expected, _ = model.predict(normalised.astype(np.float32), deterministic=True)
+        np.testing.assert_allclose(actor(obs), np.clip(expected, -1, 1), atol=1e-5)
+
+
+def test_zoo_round_trip_and_tampering_is_refused(tiny_run, temp_zoo):
+    row = add_to_zoo(tiny_run, "mujoco", "point_reach", "ppo", {"success_standard": 0.5, "success_strict": 0.1})
+    assert json.loads((temp_zoo / "manifest.json").read_text()) == [row]
+    assert row["hyperparameters"].endswith("ppo.toml") and len(row["sha256"]) == 64
+    actor = load_zoo_policy("mujoco", "point_reach", "ppo")
+    assert actor(np.zeros(14)).shape == (3,)
+    path = temp_zoo / row["file"]
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(PolicyFileError, match="does not match the manifest's sha256"):
+        load_zoo_policy("mujoco", "point_reach", "ppo")
+    path.unlink()
+    with pytest.raises(PolicyFileError, match="is missing.*mortar-bench train --backend mujoco --task point_reach --algo ppo"):
+        load_zoo_policy("mujoco", "point_reach", "ppo")
+
+
+def test_absent_policy_names_the_training_command(temp_zoo):
+    with pytest.raises(PolicyFileError, match="no trpo policy for ball_catch on pybullet"):
+        load_zoo_policy("pybullet", "ball_catch", "trpo")
