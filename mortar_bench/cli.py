@@ -257,6 +257,22 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _add_target(p: argparse.ArgumentParser, policy: bool = True) -> None:
+    """--backend, --task (and --policy): which controller runs on which task and simulator."""
+    p.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
+    p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
+    if policy:
+        p.add_argument("--policy", default="scripted", help=f"one of: {', '.join(POLICY_KINDS)} (default: scripted)")
+
+
+def _add_jobs(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
+
+
+def _add_json(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mortar-bench", description=__doc__)
     parser.add_argument("--version", action="version", version=f"mortar-bench {__version__}")
@@ -267,37 +283,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_list)
 
     p = sub.add_parser("rollout", help="run a controller for seeded episodes; print success and robustness")
-    p.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
-    p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
-    p.add_argument("--policy", default="scripted", help=f"one of: {', '.join(POLICY_KINDS)} (default: scripted)")
+    _add_target(p)
     p.add_argument("--episodes", type=_positive_int, default=10, help="number of episodes (default: 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
     p.add_argument("--trust-policy", metavar="PATH",
                    help="load this SB3 policy zip from outside the zoo (it is a pickle: only files you trust)")
     p.add_argument("--algo", default="ppo", help="algorithm of --trust-policy: ppo or trpo (default: ppo)")
-    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+    _add_json(p)
     p.set_defaults(func=_cmd_rollout)
 
     p = sub.add_parser("backends-report", help="scripted and random controllers on every installed backend x task")
     p.add_argument("--episodes", type=_positive_int, default=50, help="episodes per cell (default: 50)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
-    p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
+    _add_jobs(p)
     p.add_argument("--out", default="results", help="folder for backends.md and backends.json (default: results)")
     p.add_argument("--benchmarks", default="results/benchmarks/step_speed.json",
                    help="pytest-benchmark JSON whose speed figures go in the report")
     p.set_defaults(func=_cmd_backends_report)
 
     p = sub.add_parser("collect", help="noisy rollouts of a policy, every (s, a) labelled with its trajectory's STL score")
-    p.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
-    p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
-    p.add_argument("--policy", default="scripted", help=f"one of: {', '.join(POLICY_KINDS)} (default: scripted)")
+    _add_target(p)
     p.add_argument("--trajectories", type=_positive_int, default=1000, help="number of trajectories (default: 1000)")
     p.add_argument("--noise", type=_noise, default="auto",
                    help="action-noise σ, or 'auto' to find σ giving 0.4-0.8 noisy success (default: auto)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first trajectory (default: 0)")
-    p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
+    _add_jobs(p)
     p.add_argument("--out", help="dataset file (default: .cache/datasets/BACKEND_TASK_POLICY.npz)")
-    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+    _add_json(p)
     p.set_defaults(func=_cmd_collect)
 
     p = sub.add_parser("fit", help="train the STL-score predictor on a dataset and report RQ1 metrics")
@@ -305,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spec", default="all", help="standard, strict or all (default: all the dataset has)")
     p.add_argument("--seed", type=int, default=0, help="split and training seed (default: 0)")
     p.add_argument("--out-dir", default=".cache/predictors", help="folder for the checkpoints (default: .cache/predictors)")
-    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+    _add_json(p)
     p.set_defaults(func=_cmd_fit)
 
     p = sub.add_parser("repair-eval", help="success of the noisy policy without and with MORTAR, on the same noise")
@@ -314,8 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, default=ALPHA, help=f"patch scale α (default: {ALPHA:g})")
     p.add_argument("--noise", type=float, default=None, help="noise σ (default: the predictor's dataset σ)")
     p.add_argument("--seed", type=int, default=0, help="offset of the evaluation seeds (default: 0)")
-    p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
-    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+    _add_jobs(p)
+    _add_json(p)
     p.set_defaults(func=_cmd_repair_eval)
 
     p = sub.add_parser("rq1-report", help="RQ1 table from collect/fit JSON files")
@@ -324,8 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_rq1_report)
 
     p = sub.add_parser("train", help="train a PPO or TRPO controller (checkpointed, resumable)")
-    p.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
-    p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
+    _add_target(p, policy=False)
     p.add_argument("--algo", required=True, help="ppo or trpo")
     p.add_argument("--steps", type=_positive_int, help="environment steps (default: the hyper-parameter file's)")
     p.add_argument("--seed", type=int, default=0, help="training seed (default: 0)")

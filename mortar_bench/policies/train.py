@@ -99,6 +99,10 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
     from tqdm import tqdm
 
+    import torch
+
+    # The networks are small: one thread is faster, and leaves the cores to the env workers.
+    torch.set_num_threads(1)
     hp = hyperparameters(algo, task)
     total = int(steps or hp["total_timesteps"])
     n_envs = int(n_envs or hp["n_envs"])
