@@ -220,14 +220,18 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 progress=sys.stderr.isatty())
     env = MortarEnv(args.task, backend=args.backend)
     policy = load_trusted_policy(run["policy"], args.algo)  # written by this very run
-    summary = summarise(run_episodes(env, policy, ZOO_EVAL_EPISODES, seed=0, progress=sys.stderr.isatty()))
+    episodes = run_episodes(env, policy, ZOO_EVAL_EPISODES, seed=0, progress=sys.stderr.isatty())
     env.close()
+    summary = summarise(episodes)
     evaluation = {"eval_episodes": ZOO_EVAL_EPISODES, "eval_seeds": [0, ZOO_EVAL_EPISODES - 1],
                   "success_standard": summary["standard"]["success_rate"],
-                  "success_strict": summary["strict"]["success_rate"] if "strict" in summary else None}
-    report = {**{k: v for k, v in run.items() if k != "hyperparameters"}, **evaluation}
+                  "success_strict": summary["strict"]["success_rate"] if "strict" in summary else None,
+                  "eval_robustness": {spec: [e.robustness[spec] for e in episodes] for spec in summary}}
+    report = {**{k: v for k, v in run.items() if k != "hyperparameters"},
+              **{k: v for k, v in evaluation.items() if k != "eval_robustness"}}
     if args.add_to_zoo:
-        report["zoo_row"] = add_to_zoo(run, args.backend, args.task, args.algo, evaluation, args.note)
+        add_to_zoo(run, args.backend, args.task, args.algo, evaluation, args.note)
+        report["added_to_zoo"] = True
     print(json.dumps(report, indent=None if args.json else 1))
     return 0
 
