@@ -204,6 +204,10 @@ def collect(backend: str, task: str, policy: str, trajectories: int, sigma: floa
         sigma, search = find_noise(backend, task, policy, jobs=jobs, progress=progress)
     seeds = list(range(seed, seed + trajectories))
     trajs = run_trajectories(backend, task, policy, float(sigma), seeds, jobs, progress)
+    if policy_id is None and policy.startswith("zoo:"):
+        from mortar_bench.policies.zoo import zoo_row
+
+        policy_id = "sha256:" + zoo_row(backend, task, policy.split(":", 1)[1])["sha256"]
     meta = {
         "backend": backend, "task": task, "policy": policy, "policy_id": policy_id or policy,
         "sigma": float(sigma), "noise_correlation_s": NOISE_CORRELATION, "noise_search": search, "seeds": [seed, seed + trajectories - 1],

@@ -63,15 +63,26 @@ def _actor_from_files(zip_path: Path, normalizer: Path, algo: str) -> NumpyActor
         return NumpyActor(layers, f["obs_mean"], f["obs_var"], float(f["clip_obs"]), float(f["epsilon"]))
 
 
-def load_zoo_policy(backend: str, task: str, algo: str) -> NumpyActor:
-    """The zoo's policy for this backend, task and algorithm, after checking its files."""
+def _retrain(backend: str, task: str, algo: str) -> str:
+    return f"mortar-bench train --backend {backend} --task {task} --algo {algo} --add-to-zoo"
+
+
+def zoo_row(backend: str, task: str, algo: str) -> dict[str, Any]:
+    """The manifest row of a zoo policy."""
     if algo not in ALGOS:
         raise UnknownNameError(f"unknown algorithm {algo!r}; choose one of: {', '.join(ALGOS)}")
     name = zoo_name(backend, task, algo)
     row = next((r for r in manifest() if zoo_name(r["backend"], r["task"], r["algo"]) == name), None)
-    retrain = (f"mortar-bench train --backend {backend} --task {task} --algo {algo} --add-to-zoo")
     if row is None:
-        raise PolicyFileError(f"the zoo has no {algo} policy for {task} on {backend}; train one with: {retrain}")
+        raise PolicyFileError(f"the zoo has no {algo} policy for {task} on {backend}; train one with: "
+                              f"{_retrain(backend, task, algo)}")
+    return row
+
+
+def load_zoo_policy(backend: str, task: str, algo: str) -> NumpyActor:
+    """The zoo's policy for this backend, task and algorithm, after checking its files."""
+    row = zoo_row(backend, task, algo)
+    retrain = _retrain(backend, task, algo)
     for file, digest in ((row["file"], row["sha256"]), (row["normalizer"], row["normalizer_sha256"])):
         path = ZOO / file
         if not path.exists():
