@@ -60,13 +60,14 @@ class MortarRepairer:
         if psi_before >= self.psi_thres:
             return a0, {"repaired": False, "psi_before": psi_before, "psi_after": psi_before,
                         "model_evals": evals, "seconds": time.perf_counter() - start}
-        a = a0
+        a, epsilon, psi_thres, psi_max = a0, self.epsilon, self.psi_thres, self.psi_max
         for _ in range(self.iterations):
-            # d/da (ψ - ψ_max)² = 2 (ψ - ψ_max) dψ/da
-            a = a - self.epsilon * np.sign((psi - self.psi_max) * p.action_gradient(cache))
+            # sign(d/da (ψ - ψ_max)²) = sign(ψ - ψ_max) · sign(dψ/da)
+            step = -epsilon if psi > psi_max else epsilon
+            a = a + step * np.sign(p.action_gradient(cache))
             psi, cache = p.forward(base, a)
             evals += 1
-            if self.psi_thres <= psi <= self.psi_max:
+            if psi_thres <= psi <= psi_max:
                 break
         repaired = np.minimum(np.maximum(a0 + self.alpha * (a - a0), self.a_min), self.a_max)
         if not np.array_equal(repaired, a):
