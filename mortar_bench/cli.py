@@ -120,7 +120,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     get_task(args.task)  # fail on bad names before any worker starts
     check_policy_kind(args.policy)
     get_backend(args.backend)
-    out = args.out or f".cache/datasets/{args.backend}_{args.task}_{args.policy}.npz"
+    out = args.out or f".cache/datasets/{args.backend}_{args.task}_{args.policy.replace(':', '-')}.npz"
     try:
         dataset = collect(args.backend, args.task, args.policy, args.trajectories, args.noise, args.seed,
                           args.jobs, progress=sys.stderr.isatty())
