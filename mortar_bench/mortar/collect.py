@@ -97,8 +97,10 @@ def _run_chunk(chunk: _Chunk) -> list[Trajectory]:
 
     env = MortarEnv(chunk.task, backend=chunk.backend)
     out = []
+    shared = None if chunk.policy == "random" else make_policy(chunk.policy, env.task, backend=chunk.backend)
     for seed in chunk.seeds:
-        policy = make_policy(chunk.policy, env.task, seed=seed, backend=chunk.backend)
+        # only the random policy depends on the seed; loading a zoo policy once per chunk
+        policy = shared or make_policy(chunk.policy, env.task, seed=seed, backend=chunk.backend)
         rng = np.random.default_rng([chunk.noise_seed, seed])
         out.append(noisy_episode(env, policy, chunk.sigma, seed, rng, dt=env.task.dt))
     env.close()

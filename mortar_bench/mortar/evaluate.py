@@ -35,10 +35,12 @@ def _run(job: _Job) -> list[dict[str, Any]]:
     repairer = MortarRepairer(trained.fast(), alpha=job.alpha)
     env = MortarEnv(job.task, backend=job.backend)
     rows = []
+    shared = None if job.policy == "random" else make_policy(job.policy, env.task, backend=job.backend)
     for seed in job.seeds:
         row: dict[str, Any] = {"seed": seed}
+        base_policy = shared or make_policy(job.policy, env.task, seed=seed, backend=job.backend)
         for repaired in (False, True):
-            faulty = NoisyPolicy(make_policy(job.policy, env.task, seed=seed, backend=job.backend), job.sigma,
+            faulty = NoisyPolicy(base_policy, job.sigma,
                                  np.random.default_rng([EVAL_SEED_OFFSET, seed]), env.action_space.low,
                                  env.action_space.high, dt=env.task.dt)
             policy = RepairedPolicy(faulty, repairer) if repaired else faulty
