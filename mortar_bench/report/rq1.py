@@ -10,16 +10,26 @@ from mortar_bench.tasks import TASKS
 PAPER_RQ1 = "accuracy 0.83–0.94, F1 0.80–0.94, AUC 0.88–0.98"
 
 
+def _parse_stem(stem: str) -> tuple[str, str, str]:
+    """``BACKEND_TASK`` (scripted controller) or ``BACKEND_TASK_POLICY`` -> the three names."""
+    for task in TASKS:
+        backend, found, policy = stem.partition(f"_{task}")
+        if found and (policy == "" or policy.startswith("_")):
+            return backend, task, policy.lstrip("_") or "scripted"
+    raise ValueError(f"cannot read backend and task from the file name {stem!r}")
+
+
 def render_rq1(folder: Path) -> str:
-    """``folder`` holds ``BACKEND_TASK_collect.json`` and ``BACKEND_TASK_fit.json`` pairs."""
+    """``folder`` holds ``STEM_collect.json`` and ``STEM_fit.json`` pairs, where STEM is
+    ``BACKEND_TASK`` for the scripted controller or ``BACKEND_TASK_POLICY`` otherwise."""
     rows = []
     for fit_path in sorted(folder.glob("*_fit.json")):
         stem = fit_path.name[: -len("_fit.json")]
-        backend, task = next((stem[: len(stem) - len(t) - 1], t) for t in TASKS if stem.endswith("_" + t))
+        backend, task, policy = _parse_stem(stem)
         collected = json.loads((folder / f"{stem}_collect.json").read_text())
         for spec, m in json.loads(fit_path.read_text())["specs"].items():
-            rows.append((list(TASKS).index(task), backend, task, spec, collected, m))
-    rows.sort(key=lambda r: (r[1], r[0], r[3]))
+            rows.append((list(TASKS).index(task), backend, task, policy, spec, collected, m))
+    rows.sort(key=lambda r: (r[1], r[0], r[3], r[4]))
     lines = [
         "# RQ1: predictor quality",
         "",
@@ -29,12 +39,12 @@ def render_rq1(folder: Path) -> str:
         "",
         f"Paper (Isaac Sim, trained PPO/TRPO policies): {PAPER_RQ1}.",
         "",
-        "| backend | task | spec | trajectories | σ | noisy success | accuracy | F1 | ROC-AUC | MSE | unsafe → safe |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| backend | task | policy | spec | trajectories | σ | noisy success | accuracy | F1 | ROC-AUC | MSE | unsafe → safe |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for _, backend, task, spec, c, m in rows:
+    for _, backend, task, policy, spec, c, m in rows:
         lines.append(
-            f"| {backend} | {task} | {spec} | {c['trajectories']} | {c['sigma']:.3g} | {c[spec]['success_rate']:.2f} | "
+            f"| {backend} | {task} | {policy} | {spec} | {c['trajectories']} | {c['sigma']:.3g} | {c[spec]['success_rate']:.2f} | "
             f"{m['accuracy']:.3f} | {m['f1']:.3f} | {m['roc_auc']:.3f} | {m['mse']:.2e} | {m['unsafe_predicted_safe']:.3f} |"
         )
     return "\n".join(lines) + "\n"
