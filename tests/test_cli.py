@@ -52,3 +52,23 @@ def test_bad_names_exit_2_with_the_choices_and_no_traceback(args, message):
     assert proc.returncode == 2
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr and proc.stdout == ""
+
+
+def test_zoo_lists_the_manifest_and_rollout_uses_it():
+    from mortar_bench.policies.zoo import manifest
+
+    proc = run("zoo", "--json")
+    assert proc.returncode == 0 and json.loads(proc.stdout) == manifest()
+    if not manifest():
+        pytest.skip("the zoo is empty")
+    row = manifest()[0]
+    proc = run("rollout", "--backend", row["backend"], "--task", row["task"], "--policy", f"zoo:{row['algo']}",
+               "--episodes", "2", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["specs"]["standard"]["episodes"] == 2
+
+
+def test_a_policy_missing_from_the_zoo_is_a_clear_error():
+    proc = run("rollout", "--backend", "pybullet", "--task", "ball_catch", "--policy", "zoo:trpo")
+    assert proc.returncode == 2
+    assert "no trpo policy for ball_catch on pybullet; train one with: mortar-bench train" in proc.stderr
