@@ -217,7 +217,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     hyperparameters(args.algo, args.task)  # fail on bad names before workers start
     get_backend(args.backend)
     run = train(args.backend, args.task, args.algo, args.steps, args.seed, args.envs, args.resume,
-                progress=sys.stderr.isatty())
+                run_dir=args.run_dir, progress=sys.stderr.isatty())
     env = MortarEnv(args.task, backend=args.backend)
     policy = load_trusted_policy(run["policy"], args.algo)  # written by this very run
     episodes = run_episodes(env, policy, ZOO_EVAL_EPISODES, seed=0, progress=sys.stderr.isatty())
@@ -346,6 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="training seed (default: 0)")
     p.add_argument("--envs", type=_positive_int, help="parallel environments (default: the hyper-parameter file's)")
     p.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
+    p.add_argument("--run-dir", help="run folder (default: .cache/training/BACKEND_TASK_ALGO_sSEED)")
     p.add_argument("--add-to-zoo", action="store_true", help="copy the result into the zoo and its manifest")
     p.add_argument("--note", default="", help="note for the manifest row")
     p.add_argument("--json", action="store_true", help="print one JSON object on one line")
