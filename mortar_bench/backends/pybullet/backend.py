@@ -47,6 +47,7 @@ class PybulletBackend(Backend):
         self._ranges = (JOINT_HIGH - JOINT_LOW).tolist()
         self._target = np.zeros(3)
         self._physics_steps = 0
+        self._static: dict[str, BodyState] = {}
         self._ik_cache: dict[tuple[float, ...], np.ndarray] = {}
         # Every held object keeps one constraint for the life of the world; a release sets
         # its force to zero, so each episode starts from a world of the same structure.
@@ -137,6 +138,9 @@ class PybulletBackend(Backend):
         self._target = tcp
         self._physics_steps = 0
         self._released = False
+        self._finger_target = half
+        self._static = {}
+        self._static = {n: b for n, b in self.read().bodies.items() if self.objects[n].spec.kind != "free"}
         return self.read()
 
     def apply(self, command: Command) -> None:
@@ -147,8 +151,10 @@ class PybulletBackend(Backend):
         pb.setJointMotorControlArray(self.robot, _ARM, pb.POSITION_CONTROL, targetPositions=q.tolist(),
                                      forces=ARM_FORCES, positionGains=[POSITION_GAIN] * ARM_DOF, physicsClientId=c)
         half = command.finger_width / 2
-        pb.setJointMotorControlArray(self.robot, list(FINGER_JOINTS), pb.POSITION_CONTROL, targetPositions=[half] * 2,
-                                     forces=[FINGER_FORCE] * 2, physicsClientId=c)
+        if half != self._finger_target:  # the fingers' command changes a few times per episode
+            self._finger_target = half
+            pb.setJointMotorControlArray(self.robot, list(FINGER_JOINTS), pb.POSITION_CONTROL,
+                                         targetPositions=[half] * 2, forces=[FINGER_FORCE] * 2, physicsClientId=c)
         if command.release and not self._released:
             self._released = True
             for name, constraint in self._holds.items():
@@ -165,13 +171,18 @@ class PybulletBackend(Backend):
     def read(self) -> SimState:
         c = self.client
         tcp, tcp_vel, _ = self._tcp_pose()
-        bodies = {}
+        bodies = dict(self._static)  # fixed objects and markers do not move within an episode
         for name, obj in self.objects.items():
+            if name in bodies:
+                continue
             com, orn = pb.getBasePositionAndOrientation(obj.body, physicsClientId=c)
-            rot = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
             linvel, angvel = pb.getBaseVelocity(obj.body, physicsClientId=c)
-            offset = rot @ obj.frame_from_com
-            bodies[name] = BodyState(np.asarray(com) + offset, _wxyz(orn), np.asarray(linvel) + _cross(angvel, offset))
+            if obj.offset:
+                rot = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+                offset = rot @ obj.frame_from_com
+                bodies[name] = BodyState(np.asarray(com) + offset, _wxyz(orn), np.asarray(linvel) + _cross(angvel, offset))
+            else:
+                bodies[name] = BodyState(np.asarray(com), _wxyz(orn), np.asarray(linvel))
         fingers = pb.getJointStates(self.robot, list(FINGER_JOINTS), physicsClientId=c)
         width = fingers[0][0] + fingers[1][0]
         if not np.isfinite(tcp.sum()):

@@ -28,6 +28,7 @@ class SceneObject:
     spec: ObjectSpec
     body: int
     frame_from_com: np.ndarray
+    offset: bool  # the frame is away from the centre of mass (the peg's tip, say)
 
 
 def _collision_shape(obj: ObjectSpec, com: np.ndarray, client: int) -> int:
@@ -65,7 +66,7 @@ def build_object(obj: ObjectSpec, index: int, client: int) -> SceneObject:
                               physicsClientId=client)
     if shape >= 0:
         pb.changeDynamics(body, -1, lateralFriction=obj.friction, spinningFriction=0.001, physicsClientId=client)
-    return SceneObject(obj, body, -com)
+    return SceneObject(obj, body, -com, bool(np.any(com)))
 
 
 def load_robot(client: int) -> int:
