@@ -16,7 +16,6 @@ from mortar_bench.tasks import TASKS, UnknownNameError
 from mortar_bench.tasks.stl import describe
 
 EXIT_USAGE = 2
-ZOO_EVAL_EPISODES = 100
 
 
 class UsageError(ValueError):
@@ -208,25 +207,16 @@ def _cmd_rq1_report(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from mortar_bench.backends import get_backend
-    from mortar_bench.env import MortarEnv
     from mortar_bench.policies.hyperparams import hyperparameters
     from mortar_bench.policies.train import train
-    from mortar_bench.policies.zoo import add_to_zoo, load_trusted_policy
-    from mortar_bench.rollout import run_episodes, summarise
+    from mortar_bench.policies.zoo import add_to_zoo, evaluate_for_zoo, load_trusted_policy
 
     hyperparameters(args.algo, args.task)  # fail on bad names before workers start
     get_backend(args.backend)
     run = train(args.backend, args.task, args.algo, args.steps, args.seed, args.envs, args.resume,
                 run_dir=args.run_dir, progress=sys.stderr.isatty())
-    env = MortarEnv(args.task, backend=args.backend)
     policy = load_trusted_policy(run["policy"], args.algo)  # written by this very run
-    episodes = run_episodes(env, policy, ZOO_EVAL_EPISODES, seed=0, progress=sys.stderr.isatty())
-    env.close()
-    summary = summarise(episodes)
-    evaluation = {"eval_episodes": ZOO_EVAL_EPISODES, "eval_seeds": [0, ZOO_EVAL_EPISODES - 1],
-                  "success_standard": summary["standard"]["success_rate"],
-                  "success_strict": summary["strict"]["success_rate"] if "strict" in summary else None,
-                  "eval_robustness": {spec: [e.robustness[spec] for e in episodes] for spec in summary}}
+    evaluation = evaluate_for_zoo(args.backend, args.task, policy, progress=sys.stderr.isatty())
     report = {**{k: v for k, v in run.items() if k != "hyperparameters"},
               **{k: v for k, v in evaluation.items() if k != "eval_robustness"}}
     if args.add_to_zoo:

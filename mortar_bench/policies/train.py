@@ -15,6 +15,7 @@ from mortar_bench.io import write_atomic
 from mortar_bench.policies.hyperparams import hyperparameters
 
 CHECKPOINT_EVERY = 50_000  # environment steps
+SUCCESS_WINDOW = 100  # training episodes behind the early-stop success rate
 
 
 def algorithm_class(algo: str):
@@ -36,7 +37,7 @@ def _make_env(task: str, backend: str):
 
     from mortar_bench.env import MortarEnv
 
-    return Monitor(MortarEnv(task, backend=backend))
+    return Monitor(MortarEnv(task, backend=backend), info_keywords=("is_success",))
 
 
 def save_normalizer(venv, path: Path) -> None:
@@ -72,7 +73,7 @@ class Run:
     def state(self) -> dict[str, Any] | None:
         return json.loads(self.state_file.read_text()) if self.state_file.exists() else None
 
-    def save(self, model, venv, elapsed: float, name: str = "checkpoint") -> Path:
+    def save(self, model, venv, elapsed: float, name: str = "checkpoint", stopped_early: bool = False) -> Path:
         zip_path = self.folder / f"{name}.zip"
         tmp = self.folder / f".{name}.tmp.zip"
         model.save(tmp)
@@ -80,9 +81,14 @@ class Run:
         save_normalizer(venv, self.folder / f"{name}_normalizer.npz")
         state = {"timesteps": int(model.num_timesteps), "wall_seconds": elapsed, "zip": zip_path.name,
                  "sha256": sha256(zip_path), "normalizer": f"{name}_normalizer.npz",
-                 "normalizer_sha256": sha256(self.folder / f"{name}_normalizer.npz")}
+                 "normalizer_sha256": sha256(self.folder / f"{name}_normalizer.npz"), "stopped_early": stopped_early}
         write_atomic(self.state_file, json.dumps(state, indent=1))
         return zip_path
+
+    def log_progress(self, record: dict[str, Any]) -> None:
+        """One line per checkpoint: the learning curve that explains a manifest row."""
+        with (self.folder / "progress.jsonl").open("a") as f:
+            f.write(json.dumps(record) + "\n")
 
     def verified_checkpoint(self) -> tuple[Path, Path, dict[str, Any]]:
         """The last checkpoint, refused if its bytes are not the ones this run wrote."""
@@ -123,6 +129,14 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
     else:
         model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **hp["model"])
     start = time.perf_counter()
+    stop_at = hp.get("stop_at_success")
+
+    def training_success() -> float | None:
+        """Success (the env's default, standard spec) of the last training episodes, stochastic actions."""
+        episodes = list(model.ep_info_buffer)[-SUCCESS_WINDOW:]
+        if len(episodes) < SUCCESS_WINDOW:
+            return None
+        return float(np.mean([e["is_success"] for e in episodes]))
 
     class Progress(BaseCallback):
         def _on_training_start(self) -> None:
@@ -132,19 +146,29 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
-            if self.model.num_timesteps >= self.next_checkpoint:
-                run.save(self.model, venv, elapsed_before + time.perf_counter() - start)
-                self.next_checkpoint += CHECKPOINT_EVERY
-            return True
+            if self.model.num_timesteps < self.next_checkpoint:
+                return True
+            elapsed = elapsed_before + time.perf_counter() - start
+            run.save(self.model, venv, elapsed)
+            self.next_checkpoint += CHECKPOINT_EVERY
+            success = training_success()
+            returns = [e["r"] for e in self.model.ep_info_buffer]
+            run.log_progress({"timesteps": int(self.model.num_timesteps), "wall_seconds": round(elapsed, 1),
+                              "train_success": success,
+                              "episode_return": float(np.mean(returns)) if returns else None})
+            # rl-zoo's StopTrainingOnRewardThreshold, on success instead of return: easy tasks
+            # need far fewer steps than the budget, and the wall time goes to the hard ones.
+            return not (stop_at is not None and success is not None and success >= stop_at)
 
         def _on_training_end(self) -> None:
             self.bar.close()
 
-    remaining = total - model.num_timesteps
+    remaining = 0 if previous and previous.get("stopped_early") else total - model.num_timesteps
     if remaining > 0:
         model.learn(total_timesteps=remaining, callback=Progress(), reset_num_timesteps=previous is None)
     wall = elapsed_before + time.perf_counter() - start
-    final = run.save(model, venv, wall, name="final")
+    final = run.save(model, venv, wall, name="final", stopped_early=model.num_timesteps < total)
     venv.close()
     return {"run_dir": str(run.folder), "policy": str(final), "timesteps": int(model.num_timesteps),
-            "wall_seconds": wall, "hyperparameters": hp, "seed": seed, "n_envs": n_envs}
+            "wall_seconds": wall, "stopped_early": model.num_timesteps < total, "hyperparameters": hp,
+            "seed": seed, "n_envs": n_envs}

@@ -21,6 +21,7 @@ from mortar_bench.tasks import UnknownNameError
 
 ZOO = Path(__file__).parent / "zoo"
 MANIFEST = ZOO / "manifest.json"
+EVAL_EPISODES = 100  # seeds 0..99, deterministic actions
 
 
 class PolicyFileError(RuntimeError):
@@ -104,6 +105,24 @@ def load_trusted_policy(zip_path: str | Path, algo: str) -> NumpyActor:
     return _actor_from_files(zip_path, normalizer, algo)
 
 
+def evaluate_for_zoo(backend: str, task: str, policy, progress: bool = False) -> dict[str, Any]:
+    """The manifest's evaluation columns: seeded episodes under every spec of the task, with
+    each episode's robustness so that a test can replay them exactly."""
+    from mortar_bench.env import MortarEnv
+    from mortar_bench.rollout import run_episodes, summarise
+
+    env = MortarEnv(task, backend=backend)
+    try:
+        episodes = run_episodes(env, policy, EVAL_EPISODES, seed=0, progress=progress)
+    finally:
+        env.close()
+    summary = summarise(episodes)
+    return {"eval_episodes": EVAL_EPISODES, "eval_seeds": [0, EVAL_EPISODES - 1],
+            "success_standard": summary["standard"]["success_rate"],
+            "success_strict": summary["strict"]["success_rate"] if "strict" in summary else None,
+            "eval_robustness": {spec: [e.robustness[spec] for e in episodes] for spec in summary}}
+
+
 def add_to_zoo(run: dict[str, Any], backend: str, task: str, algo: str, evaluation: dict[str, Any],
                note: str = "") -> dict[str, Any]:
     """Copy a finished run's policy into the zoo and write its manifest row (replacing any
@@ -116,7 +135,8 @@ def add_to_zoo(run: dict[str, Any], backend: str, task: str, algo: str, evaluati
     hp = run["hyperparameters"]
     row = {
         "algo": algo, "backend": backend, "task": task, "timesteps": run["timesteps"],
-        "wall_seconds": round(run["wall_seconds"], 1), "seed": run["seed"], "n_envs": run["n_envs"],
+        "wall_seconds": round(run["wall_seconds"], 1), "stopped_early": run["stopped_early"],
+        "seed": run["seed"], "n_envs": run["n_envs"],
         "hyperparameters": hp["file"], "hyperparameters_version": hp["version"],
         "file": f"{name}.zip", "sha256": sha256(ZOO / f"{name}.zip"),
         "normalizer": f"{name}_normalizer.npz", "normalizer_sha256": sha256(ZOO / f"{name}_normalizer.npz"),

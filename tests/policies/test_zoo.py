@@ -27,6 +27,22 @@ def test_resume_continues_from_the_checkpoint(tiny_run, tmp_path):
     assert more["timesteps"] >= 2048 and more["wall_seconds"] > tiny_run["wall_seconds"]
 
 
+def test_training_stops_once_successful_and_resume_keeps_it_stopped(tmp_path, monkeypatch):
+    from mortar_bench.policies import train as train_module
+
+    hp = train_module.hyperparameters("ppo", "point_reach")
+    monkeypatch.setattr(train_module, "hyperparameters", lambda algo, task: {**hp, "stop_at_success": 0.0})
+    monkeypatch.setattr(train_module, "CHECKPOINT_EVERY", 512)
+    monkeypatch.setattr(train_module, "SUCCESS_WINDOW", 1)
+    hp["model"] = {**hp["model"], "n_steps": 512, "batch_size": 64, "n_epochs": 1}
+    run = train("mujoco", "point_reach", "ppo", steps=8192, n_envs=1, run_dir=tmp_path / "run")
+    assert 512 <= run["timesteps"] < 8192
+    curve = [json.loads(line) for line in (tmp_path / "run" / "progress.jsonl").read_text().splitlines()]
+    assert curve[-1]["train_success"] is not None and curve[-1]["timesteps"] == run["timesteps"]
+    again = train("mujoco", "point_reach", "ppo", steps=8192, n_envs=1, run_dir=tmp_path / "run", resume=True)
+    assert again["timesteps"] == run["timesteps"]
+
+
 def test_numpy_actor_matches_sb3_deterministic_actions(tiny_run):
     actor = load_trusted_policy(tiny_run["policy"], "ppo")
     model = algorithm_class("ppo").load(tiny_run["policy"], device="cpu")
