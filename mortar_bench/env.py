@@ -44,6 +44,7 @@ class MortarEnv(gym.Env):
         self._fingers_open = False
         self._released = False
         self._obs = np.zeros(self.task.obs_dim, np.float32)
+        self._monitors = self.task.running_monitors()
 
     # -- gymnasium API ----------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -53,8 +54,11 @@ class MortarEnv(gym.Env):
         self._steps = 0
         self._fingers_open = False
         self._released = False
-        self._signals = {k: [v] for k, v in self.task.signals(self._state).items()}
-        self._obs = self.task.observe(self._state)
+        signals = self.task.signals(self._state)
+        self._signals = {k: [v] for k, v in signals.items()}
+        for monitor in self._monitors:
+            monitor.reset()
+        self._obs = self.task.observe(self._state, [m.update(signals) for m in self._monitors])
         return self._obs.copy(), {"stl_signals": {k: v[0] for k, v in self._signals.items()}}
 
     def step(self, action):
@@ -75,7 +79,8 @@ class MortarEnv(gym.Env):
             self.backend.apply(command)
             self.backend.advance()
             state = self.backend.read()
-            obs = self.task.observe(state)
+            signals = self.task.signals(state)
+            obs = self.task.observe(state, [m.update(signals) for m in self._monitors])
             self._check_sane(state, obs)
         except SimulationError as err:
             self._steps += 1
@@ -85,7 +90,6 @@ class MortarEnv(gym.Env):
         self._steps += 1
         self._obs = obs
         terms = self.task.reward(state)
-        signals = self.task.signals(state)
         for k, v in signals.items():
             self._signals[k].append(v)
         info["stl_signals"] = signals

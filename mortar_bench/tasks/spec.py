@@ -4,11 +4,11 @@ signals. Backends only *realise* these; they never re-implement task logic."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Literal, Mapping
+from typing import Callable, Literal, Mapping, Sequence
 
 import numpy as np
 
-from mortar_bench.tasks.stl import Formula
+from mortar_bench.tasks.stl import Formula, RunningRobustness
 
 Shape = Literal["box", "sphere", "cylinder"]
 ObjectKind = Literal["free", "fixed", "marker"]
@@ -152,7 +152,8 @@ class TaskSpec:
 
     @property
     def obs_dim(self) -> int:
-        return sum(f.size for f in self.features)
+        """The features, then one running robustness per spec (see :meth:`observe`)."""
+        return sum(f.size for f in self.features) + len(self.specs)
 
     def feature_slice(self, name: str) -> slice:
         """Where feature ``name`` sits in the observation vector."""
@@ -161,7 +162,10 @@ class TaskSpec:
             if f.name == name:
                 return slice(start, start + f.size)
             start += f.size
-        raise KeyError(f"task {self.name!r} has no observation feature {name!r}; features: {[f.name for f in self.features]}")
+        if name == "running_robustness":
+            return slice(start, start + len(self.specs))
+        names = [f.name for f in self.features] + ["running_robustness"]
+        raise KeyError(f"task {self.name!r} has no observation feature {name!r}; features: {names}")
 
     def object(self, name: str) -> ObjectSpec:
         for obj in self.objects:
@@ -186,6 +190,12 @@ class TaskSpec:
         held = self.grasped
         return 2.0 * held.half_width() + 0.002 if held is not None else 0.0
 
-    def observe(self, state: SimState) -> np.ndarray:
-        obs = np.concatenate([f.compute(state) for f in self.features])
+    def running_monitors(self) -> list[RunningRobustness]:
+        """Fresh monitors of every spec, in ``specs`` order, for :meth:`observe`."""
+        return [RunningRobustness(f, self.control_hz) for f in self.specs.values()]
+
+    def observe(self, state: SimState, running: Sequence[float]) -> np.ndarray:
+        """The features of ``state`` followed by each spec's running robustness, which the
+        caller's :meth:`running_monitors` have just updated with this state's signals."""
+        obs = np.concatenate([*(f.compute(state) for f in self.features), np.asarray(running, dtype=float)])
         return np.clip(obs, -5.0, 5.0).astype(np.float32)

@@ -67,6 +67,58 @@ def describe(formula: Formula) -> str:
     return f"{symbol}{interval} ({describe(formula.child)})"
 
 
+def _instantaneous(formula: Formula, values: Mapping[str, float]) -> float:
+    """Robustness at one sample of a formula without temporal operators."""
+    if isinstance(formula, Predicate):
+        x = values[formula.signal]
+        return formula.threshold - x if formula.op == "<=" else x - formula.threshold
+    if isinstance(formula, And):
+        return min(_instantaneous(formula.left, values), _instantaneous(formula.right, values))
+    raise TypeError(f"{describe(formula)} is temporal; expected a predicate or a conjunction of predicates")
+
+
+class RunningRobustness:
+    """Robustness of the trace seen so far, for a ◇ or □ over a non-temporal formula.
+
+    Whether ◇ has already been met, or how close □ has come to failing, is not visible in
+    the current simulator state but decides the trajectory's score; an observation without
+    it is not Markov for the task (the τ-MDP argument of Aksaray et al., 2016). Within the
+    window the value is the max (◇) or min (□) of the instantaneous robustness so far, so
+    at the end of the trace it equals :func:`robustness`; before the window opens it is
+    the instantaneous robustness.
+    """
+
+    def __init__(self, formula: Formula, hz: int = 60) -> None:
+        if not isinstance(formula, (Eventually, Always)):
+            raise TypeError(f"running robustness needs ◇ or □ at the top, got {describe(formula)}")
+        _instantaneous(formula.child, _Probe())  # reject nested temporal operators now
+        self.formula, self.child = formula, formula.child
+        self.combine = max if isinstance(formula, Eventually) else min
+        a, b = (0.0, math.inf) if formula.interval is None else formula.interval
+        self.first, self.last = _steps(a, hz), (math.inf if b == math.inf else _steps(b, hz))
+        self.reset()
+
+    def reset(self) -> None:
+        self.step, self.value = -1, math.nan
+
+    def update(self, values: Mapping[str, float]) -> float:
+        """Take the next sample (step 0 first) and return the running robustness."""
+        self.step += 1
+        rho = _instantaneous(self.child, values)
+        if self.step <= self.first:
+            self.value = rho
+        elif self.step <= self.last:
+            self.value = self.combine(self.value, rho)
+        return self.value
+
+
+class _Probe(dict):
+    """Signal values that are all 0, for validating a formula's structure."""
+
+    def __missing__(self, key: str) -> float:
+        return 0.0
+
+
 def _steps(seconds: float, hz: int) -> int:
     steps = seconds * hz
     if not math.isclose(steps, round(steps), abs_tol=1e-9):

@@ -45,7 +45,7 @@ def test_horizon_is_five_simulated_seconds_and_ends_by_truncation(make_env, task
     env.reset(seed=0)
     zero = np.zeros(3, np.float32)
     for step in range(1, 301):
-        _, reward, terminated, truncated, info = env.step(zero)
+        obs, reward, terminated, truncated, info = env.step(zero)
         assert not terminated
         assert np.isfinite(reward)
         assert truncated == (step == 300)
@@ -53,6 +53,9 @@ def test_horizon_is_five_simulated_seconds_and_ends_by_truncation(make_env, task
     assert env.sim_time == pytest.approx(5.0, abs=1e-6)
     assert set(info["robustness"]) == set(TASKS[task].specs)
     assert isinstance(info["is_success"], bool)
+    # the observation's running robustness has reached the trajectory's score
+    running = obs[TASKS[task].feature_slice("running_robustness")]
+    np.testing.assert_allclose(running, [info["robustness"][s] for s in TASKS[task].specs], atol=1e-6)
     with pytest.raises(RuntimeError, match="reset"):
         env.step(zero)
 

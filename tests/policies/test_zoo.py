@@ -7,6 +7,7 @@ import torch
 
 from mortar_bench.policies import zoo
 from mortar_bench.policies.train import algorithm_class, train
+from mortar_bench.tasks import TASKS
 from mortar_bench.policies.zoo import PolicyFileError, add_to_zoo, load_trusted_policy, load_zoo_policy
 
 
@@ -48,7 +49,7 @@ def test_numpy_actor_matches_sb3_deterministic_actions(tiny_run):
     model = algorithm_class("ppo").load(tiny_run["policy"], device="cpu")
     rng = np.random.default_rng(0)
     for _ in range(20):
-        obs = rng.normal(0, 1, 14).astype(np.float32)
+        obs = rng.normal(0, 1, TASKS["point_reach"].obs_dim).astype(np.float32)
         normalised = np.clip((obs - actor.obs_mean) * actor.obs_scale, -actor.clip_obs, actor.clip_obs)
         expected, _ = model.predict(normalised.astype(np.float32), deterministic=True)
         np.testing.assert_allclose(actor(obs), np.clip(expected, -1, 1), atol=1e-5)
@@ -59,7 +60,7 @@ def test_zoo_round_trip_and_tampering_is_refused(tiny_run, temp_zoo):
     assert json.loads((temp_zoo / "manifest.json").read_text()) == [row]
     assert row["hyperparameters"].endswith("ppo.toml") and len(row["sha256"]) == 64
     actor = load_zoo_policy("mujoco", "point_reach", "ppo")
-    assert actor(np.zeros(14)).shape == (3,)
+    assert actor(np.zeros(TASKS["point_reach"].obs_dim)).shape == (3,)
     path = temp_zoo / row["file"]
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mortar_bench.tasks import TASKS
-from mortar_bench.tasks.stl import Always, And, Eventually, Predicate, describe, robustness, to_rtamt
+from mortar_bench.tasks.stl import Always, And, Eventually, Predicate, RunningRobustness, describe, robustness, to_rtamt
 
 HZ = 60
 
@@ -106,3 +106,27 @@ def test_repeated_evaluation_is_stateless():
 def test_describe_uses_the_papers_symbols():
     assert describe(TASKS["peg_in_hole"].specs["standard"]) == "□[4s, 5s] (d <= 0.12)"
     assert describe(TASKS["point_reach"].specs["strict"]) == "◇ (d <= 0.06)"
+
+
+@pytest.mark.parametrize(
+    "formula",
+    [Eventually(Predicate("d", "<=", 0.2)), Always(Predicate("d", "<=", 0.5), (1.0, 4.0)),
+     Eventually(And(Predicate("d", "<=", 0.3), Predicate("z", ">=", 0.0)), (0.5, 2.0)), Always(Predicate("d", "<=", 0.5))],
+    ids=["eventually", "always-window", "eventually-and-window", "always"],
+)
+def test_running_robustness_ends_at_the_trajectory_robustness(formula):
+    rng = np.random.default_rng(3)
+    d, z = rng.uniform(0, 1, 301), rng.uniform(-0.1, 0.1, 301)
+    monitor = RunningRobustness(formula, 60)
+    running = [monitor.update({"d": a, "z": b}) for a, b in zip(d, z)]
+    for end in (120, 200, 300):  # every prefix that covers the window's start
+        assert running[end] == pytest.approx(robustness(formula, {"d": d[: end + 1], "z": z[: end + 1]}), abs=1e-12)
+    monitor.reset()
+    assert monitor.update({"d": d[0], "z": z[0]}) == running[0]
+
+
+def test_running_robustness_rejects_nested_temporal_operators():
+    with pytest.raises(TypeError, match="temporal"):
+        RunningRobustness(Eventually(Always(Predicate("d", "<=", 0.1))))
+    with pytest.raises(TypeError, match="◇ or □"):
+        RunningRobustness(Predicate("d", "<=", 0.1))

@@ -32,7 +32,7 @@ def test_task_layer_imports_no_simulator():
 def test_timing_and_interface(task):
     assert task.control_hz == 60 and task.horizon == 300 and task.horizon * task.dt == pytest.approx(5.0)
     assert task.action_dim == 3
-    assert task.obs_dim == sum(f.size for f in task.features)
+    assert task.obs_dim == sum(f.size for f in task.features) + len(task.specs)
     for name in task.object_ranges:
         task.object(name)  # every sampled object exists
     for f in task.specs.values():
@@ -57,6 +57,7 @@ def test_feature_slices_tile_the_observation():
     task = TASKS["cube_stack"]
     assert task.feature_slice("time") == slice(0, 1)
     assert task.feature_slice("tcp_pos") == slice(1, 4)
-    assert task.feature_slice("cube_minus_target").stop == task.obs_dim
+    assert task.feature_slice("cube_minus_target").stop == task.feature_slice("running_robustness").start
+    assert task.feature_slice("running_robustness") == slice(task.obs_dim - 2, task.obs_dim)
     with pytest.raises(KeyError, match="features"):
         task.feature_slice("nope")
