@@ -12,7 +12,8 @@ import gymnasium as gym
 import numpy as np
 
 from mortar_bench.mortar import MortarRepairer, RepairedPolicy, RepairWrapper, fit
-from mortar_bench.mortar.collect import NoisyPolicy, build_dataset, noisy_episode, run_episode
+from mortar_bench.mortar.collect import NoisyPolicy, build_dataset, noisy_episode
+from mortar_bench.rollout import run_episode
 from mortar_bench.tasks.stl import Always, Predicate, robustness
 
 SPEC = Always(Predicate("cos", ">=", 0.95), (5.0, 9.95))
@@ -54,7 +55,7 @@ def success(env, repairer, episodes, seed):
         for i in range(episodes):
             faulty = NoisyPolicy(swing_up, SIGMA, rng, env.action_space.low, env.action_space.high, dt=0.05)
             policy = RepairedPolicy(faulty, repairer) if name == "with repair" else faulty
-            wins += run_episode(env, policy, seed + i, score).scores["standard"] > 0
+            wins += run_episode(env, policy, seed + i, score).robustness["standard"] > 0
         rates[name] = wins / episodes
     return rates
 

@@ -4,12 +4,16 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from tqdm import tqdm
 
 from mortar_bench.env import MortarEnv
 from mortar_bench.policies import Policy
+
+#: (observations, actions, last info) -> robustness per spec, for envs other than MortarEnv
+Score = Callable[[list, list, dict], dict[str, float]]
 
 
 @dataclass(frozen=True)
@@ -18,21 +22,37 @@ class Episode:
     robustness: dict[str, float]  # -inf for every spec after a simulation error
     sim_error: str | None
     steps: int
+    obs: np.ndarray | None = None  # (steps, obs_dim) float32, when recorded
+    act: np.ndarray | None = None  # (steps, act_dim) float32, the actions as executed
+
+
+def run_episode(env, policy: Policy, seed: int, score: Score | None = None, record: bool = False) -> Episode:
+    """One episode of any gymnasium env with Box spaces.
+
+    ``score`` turns (observations, actions, last info) into robustness per spec; by default
+    it reads ``info["robustness"]`` as :class:`~mortar_bench.env.MortarEnv` provides it.
+    ``record`` keeps every observation and executed action (the data MORTAR learns from).
+    """
+    obs, info = env.reset(seed=seed)
+    observations, actions, steps = [], [], 0
+    while True:
+        action = np.asarray(policy(obs), dtype=np.float64)
+        if record or score is not None:
+            observations.append(np.asarray(obs, np.float32))
+            actions.append(action.astype(np.float32))
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        if terminated or truncated:
+            break
+    robustness = info["robustness"] if score is None else score(observations, actions, info)
+    arrays = (np.array(observations), np.array(actions)) if record else (None, None)
+    return Episode(seed, dict(robustness), info.get("sim_error"), steps, *arrays)
 
 
 def run_episodes(env: MortarEnv, policy: Policy, episodes: int, seed: int = 0, progress: bool = False) -> list[Episode]:
     """Episode ``i`` resets with seed ``seed + i`` so any single episode can be replayed."""
-    results = []
-    for i in tqdm(range(episodes), desc=f"{env.task.name}@{env.backend_name}", unit="ep", disable=not progress, leave=False):
-        obs, _ = env.reset(seed=seed + i)
-        steps = 0
-        while True:
-            obs, _, terminated, truncated, info = env.step(policy(obs))
-            steps += 1
-            if terminated or truncated:
-                break
-        results.append(Episode(seed + i, info["robustness"], info.get("sim_error"), steps))
-    return results
+    bar = tqdm(range(episodes), desc=f"{env.task.name}@{env.backend_name}", unit="ep", disable=not progress, leave=False)
+    return [run_episode(env, policy, seed + i) for i in bar]
 
 
 def summarise(episodes: list[Episode]) -> dict[str, dict[str, float | int | None]]:

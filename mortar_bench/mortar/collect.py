@@ -6,7 +6,7 @@ import subprocess
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -14,17 +14,11 @@ from tqdm import tqdm
 from mortar_bench import __version__
 from mortar_bench.mortar.dataset import Dataset
 from mortar_bench.policies import Policy
+from mortar_bench.rollout import Episode, Score, run_episode
 
 #: seeds of the noise search's pilot runs start here, apart from any dataset's seeds
 PILOT_SEED_OFFSET = 1_000_000
 CHUNK = 10  # trajectories per worker task
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    obs: np.ndarray  # (T, obs_dim)
-    act: np.ndarray  # (T, act_dim), the executed (noisy, clipped) actions
-    scores: dict[str, float]
 
 
 #: Correlation time of the action noise. White noise at 60 Hz averages out before the
@@ -51,34 +45,11 @@ class NoisyPolicy:
         return action
 
 
-Score = Callable[[list, list, dict], dict[str, float]]
-
-
-def run_episode(env, policy: Policy, seed: int, score: Score | None = None) -> Trajectory:
-    """One episode, recording every observation and executed action.
-
-    ``score`` turns (observations, actions, last info) into robustness per spec; by default
-    it reads ``info["robustness"]`` as :class:`~mortar_bench.env.MortarEnv` provides it, so
-    any other gymnasium env with Box spaces works given its own ``score``.
-    """
-    obs, info = env.reset(seed=seed)
-    observations, actions = [], []
-    while True:
-        action = np.asarray(policy(obs), dtype=np.float64)
-        observations.append(np.asarray(obs, np.float32))
-        actions.append(action.astype(np.float32))
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            break
-    scores = info["robustness"] if score is None else score(observations, actions, info)
-    return Trajectory(np.array(observations), np.array(actions), dict(scores))
-
-
 def noisy_episode(env, policy: Policy, sigma: float, seed: int, rng: np.random.Generator,
-                  score: Score | None = None, dt: float = 1 / 60) -> Trajectory:
+                  score: Score | None = None, dt: float = 1 / 60) -> Episode:
     """:func:`run_episode` of ``policy`` under :class:`NoisyPolicy` noise."""
     noisy = NoisyPolicy(policy, sigma, rng, env.action_space.low, env.action_space.high, dt=dt)
-    return run_episode(env, noisy, seed, score)
+    return run_episode(env, noisy, seed, score, record=True)
 
 
 @dataclass(frozen=True)
@@ -91,7 +62,7 @@ class _Chunk:
     noise_seed: int
 
 
-def _run_chunk(chunk: _Chunk) -> list[Trajectory]:
+def _run_chunk(chunk: _Chunk) -> list[Episode]:
     from mortar_bench.env import MortarEnv
     from mortar_bench.policies import make_policy
 
@@ -108,12 +79,12 @@ def _run_chunk(chunk: _Chunk) -> list[Trajectory]:
 
 
 def run_trajectories(backend: str, task: str, policy: str, sigma: float, seeds: Sequence[int],
-                     jobs: int = 1, progress: bool = False, desc: str = "collect") -> list[Trajectory]:
+                     jobs: int = 1, progress: bool = False, desc: str = "collect") -> list[Episode]:
     """Trajectories for ``seeds`` on a process pool, in seed order."""
     chunks = [_Chunk(backend, task, policy, sigma, tuple(seeds[i:i + CHUNK]), seeds[0] if seeds else 0)
               for i in range(0, len(seeds), CHUNK)]
     bar = tqdm(total=len(seeds), desc=desc, unit="traj", disable=not progress, leave=False)
-    results: list[Trajectory] = []
+    results: list[Episode] = []
     if jobs <= 1:
         for c in chunks:
             results += _run_chunk(c)
@@ -127,8 +98,8 @@ def run_trajectories(backend: str, task: str, policy: str, sigma: float, seeds: 
     return results
 
 
-def success_rate(trajectories: list[Trajectory], spec: str = "standard") -> float:
-    return float(np.mean([t.scores[spec] > 0 for t in trajectories]))
+def success_rate(trajectories: list[Episode], spec: str = "standard") -> float:
+    return float(np.mean([t.robustness[spec] > 0 for t in trajectories]))
 
 
 class NoiseSearchError(RuntimeError):
@@ -186,15 +157,15 @@ def code_version() -> str:
     return f"{__version__}+{commit}" if commit else __version__
 
 
-def build_dataset(trajectories: list[Trajectory], meta: dict[str, Any]) -> Dataset:
+def build_dataset(trajectories: list[Episode], meta: dict[str, Any]) -> Dataset:
     """Stack trajectories into a dataset, dropping those a simulation error cut short
     (their robustness is -inf, which no regression can learn); the count goes in meta."""
-    kept = [t for t in trajectories if all(np.isfinite(v) for v in t.scores.values())]
+    kept = [t for t in trajectories if all(np.isfinite(v) for v in t.robustness.values())]
     obs = np.concatenate([t.obs for t in kept])
     act = np.concatenate([t.act for t in kept])
     traj = np.concatenate([np.full(len(t.obs), k, np.int32) for k, t in enumerate(kept)])
-    specs = list(kept[0].scores)
-    scores = {s: np.array([t.scores[s] for t in kept]) for s in specs}
+    specs = list(kept[0].robustness)
+    scores = {s: np.array([t.robustness[s] for t in kept]) for s in specs}
     return Dataset(obs, act, traj, scores, {**meta, "dropped_sim_errors": len(trajectories) - len(kept)})
 
 
@@ -213,7 +184,7 @@ def collect(backend: str, task: str, policy: str, trajectories: int, sigma: floa
     meta = {
         "backend": backend, "task": task, "policy": policy, "policy_id": policy_id or policy,
         "sigma": float(sigma), "noise_correlation_s": NOISE_CORRELATION, "noise_search": search, "seeds": [seed, seed + trajectories - 1],
-        "specs": list(trajs[0].scores), "code_version": code_version(),
+        "specs": list(trajs[0].robustness), "code_version": code_version(),
         "obs_dim": int(trajs[0].obs.shape[1]), "act_dim": int(trajs[0].act.shape[1]),
     }
     return build_dataset(trajs, meta)

@@ -25,10 +25,11 @@ class _Job:
 
 def _run(job: _Job) -> list[dict[str, Any]]:
     from mortar_bench.env import MortarEnv
-    from mortar_bench.mortar.collect import NoisyPolicy, run_episode
+    from mortar_bench.mortar.collect import NoisyPolicy
     from mortar_bench.mortar.predictor import TrainedPredictor
     from mortar_bench.mortar.repair import MortarRepairer, RepairedPolicy
     from mortar_bench.policies import make_policy
+    from mortar_bench.rollout import run_episode
 
     trained = TrainedPredictor.load(job.predictor)
     spec = trained.meta["spec"]
@@ -44,7 +45,7 @@ def _run(job: _Job) -> list[dict[str, Any]]:
                                  np.random.default_rng([EVAL_SEED_OFFSET, seed]), env.action_space.low,
                                  env.action_space.high, dt=env.task.dt)
             policy = RepairedPolicy(faulty, repairer) if repaired else faulty
-            row["repaired" if repaired else "original"] = run_episode(env, policy, seed).scores[spec]
+            row["repaired" if repaired else "original"] = run_episode(env, policy, seed).robustness[spec]
             if repaired:
                 row["repair_rate"] = policy.repairs / policy.calls
                 row["repair_seconds_per_step"] = policy.seconds / policy.calls
