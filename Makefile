@@ -5,7 +5,6 @@ PYTHON ?= python3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
 
-TASKS  := point_reach cube_stack peg_in_hole ball_balance ball_catch
 RQ1_TRAJECTORIES ?= 2000
 
 .PHONY: setup demo test bench report rq1 clean
@@ -37,18 +36,10 @@ report: bench
 	$(BIN)/mortar-bench backends-report --episodes 50
 
 # RQ1: noisy datasets (git-ignored .cache/) and predictors for every task on MuJoCo with the
-# scripted controllers; the JSON summaries and the table go to results/.
+# scripted controllers and the zoo's policies; the JSON summaries and the table go to results/.
+# Cells already done are skipped, so an interrupted run resumes.
 rq1: setup
-	@mkdir -p results/rq1
-	@for task in $(TASKS); do \
-	    $(BIN)/mortar-bench collect --backend mujoco --task $$task --policy scripted \
-	        --trajectories $(RQ1_TRAJECTORIES) --noise auto --json > results/rq1/mujoco_$${task}_collect.json.tmp && \
-	    mv results/rq1/mujoco_$${task}_collect.json.tmp results/rq1/mujoco_$${task}_collect.json && \
-	    $(BIN)/mortar-bench fit --dataset .cache/datasets/mujoco_$${task}_scripted.npz --json \
-	        > results/rq1/mujoco_$${task}_fit.json.tmp && \
-	    mv results/rq1/mujoco_$${task}_fit.json.tmp results/rq1/mujoco_$${task}_fit.json || exit 1; \
-	done
-	$(BIN)/mortar-bench rq1-report
+	$(BIN)/mortar-bench rq1 --backend mujoco --trajectories $(RQ1_TRAJECTORIES)
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .benchmarks

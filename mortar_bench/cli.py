@@ -114,6 +114,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     from mortar_bench.backends import get_backend
     from mortar_bench.mortar.collect import NoiseSearchError, collect
     from mortar_bench.policies.base import check_policy_kind
+    from mortar_bench.report.rq1 import collection_summary
     from mortar_bench.tasks import get_task
 
     get_task(args.task)  # fail on bad names before any worker starts
@@ -127,8 +128,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
         print(f"mortar-bench: error: {err}", file=sys.stderr)
         return 1
     path = dataset.save(out)
-    report = {"dataset": str(path), "sigma": dataset.meta["sigma"], "noise_search": dataset.meta["noise_search"],
-              "dropped_sim_errors": dataset.meta["dropped_sim_errors"], **dataset.summary()}
+    report = collection_summary(dataset, path)
     if args.json:
         print(json.dumps(report))
     else:
@@ -143,6 +143,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from mortar_bench.mortar import Dataset, LabelBalanceError, fit
+    from mortar_bench.report.rq1 import fit_summary
 
     path = Path(args.dataset)
     if not path.exists():
@@ -159,10 +160,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         except LabelBalanceError as err:
             print(f"mortar-bench: error: {err}", file=sys.stderr)
             return 1
-        out = Path(args.out_dir) / f"{path.stem}_{spec}.pt"
-        trained.save(out)
-        reports[spec] = {"predictor": str(out), **trained.meta["test_metrics"], "epochs": trained.meta["epochs"],
-                         "psi_max": trained.meta["psi_max"]}
+        reports[spec] = fit_summary(trained, trained.save(Path(args.out_dir) / f"{path.stem}_{spec}.pt"))
     if args.json:
         print(json.dumps({"dataset": str(path), "specs": reports}))
     else:
@@ -191,6 +189,31 @@ def _cmd_repair_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_rq1(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from mortar_bench.backends import get_backend
+    from mortar_bench.mortar.collect import NoiseSearchError
+    from mortar_bench.policies.base import check_policy_kind
+    from mortar_bench.report.rq1 import run_rq1
+
+    get_backend(args.backend)
+    tasks = list(TASKS) if args.tasks == "all" else [t.strip() for t in args.tasks.split(",")]
+    for task in tasks:
+        if task not in TASKS:
+            raise UnknownNameError(f"unknown task {task!r}; choose from: {', '.join(TASKS)} (or all)")
+    policies = [p.strip() for p in args.policies.split(",")]
+    for policy in policies:
+        check_policy_kind(policy)
+    try:
+        run_rq1(args.backend, tasks, policies, args.trajectories, args.jobs, Path(args.folder), force=args.force,
+                progress=sys.stderr.isatty())
+    except NoiseSearchError as err:
+        print(f"mortar-bench: error: {err}", file=sys.stderr)
+        return 1
+    return _cmd_rq1_report(args)
+
+
 def _cmd_rq1_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -199,7 +222,7 @@ def _cmd_rq1_report(args: argparse.Namespace) -> int:
 
     folder = Path(args.folder)
     if not any(folder.glob("*_fit.json")):
-        raise UsageError(f"no *_fit.json files in {folder}; run `make rq1` first")
+        raise UsageError(f"no *_fit.json files in {folder}; run `mortar-bench rq1` first")
     path = write_atomic(args.out, render_rq1(folder))
     print(f"wrote {path}")
     return 0
@@ -323,6 +346,18 @@ def build_parser() -> argparse.ArgumentParser:
     _add_jobs(p)
     _add_json(p)
     p.set_defaults(func=_cmd_repair_eval)
+
+    p = sub.add_parser("rq1", help="collect + fit for every task x policy (resumable), then the RQ1 table")
+    p.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
+    p.add_argument("--tasks", default="all", help="comma-separated tasks, or all (default: all)")
+    p.add_argument("--policies", default="scripted,zoo:ppo,zoo:trpo",
+                   help="comma-separated policies; zoo ones the zoo lacks are skipped (default: scripted,zoo:ppo,zoo:trpo)")
+    p.add_argument("--trajectories", type=_positive_int, default=2000, help="trajectories per cell (default: 2000)")
+    _add_jobs(p)
+    p.add_argument("--folder", default="results/rq1", help="folder for the JSON files (default: results/rq1)")
+    p.add_argument("--out", default="results/rq1.md", help="markdown file to write (default: results/rq1.md)")
+    p.add_argument("--force", action="store_true", help="redo cells whose JSON files exist")
+    p.set_defaults(func=_cmd_rq1)
 
     p = sub.add_parser("rq1-report", help="RQ1 table from collect/fit JSON files")
     p.add_argument("--folder", default="results/rq1", help="folder of BACKEND_TASK_{collect,fit}.json (default: results/rq1)")

@@ -45,6 +45,8 @@ def test_rollout_table():
         (["rollout", "--task", "cube_stack", "--backend", "isaac"], "unknown backend 'isaac'; installed backends: mujoco"),
         (["rollout", "--task", "cube_stack", "--policy", "ppo"], "unknown policy 'ppo'; choose one of: scripted, random"),
         (["rollout", "--task", "cube_stack", "--episodes", "0"], "argument --episodes: must be at least 1"),
+        (["rq1", "--tasks", "point_reach,stacking"], "unknown task 'stacking'; choose from: point_reach"),
+        (["rq1", "--policies", "scripted,zoo:sac"], "unknown policy 'zoo:sac'"),
     ],
 )
 def test_bad_names_exit_2_with_the_choices_and_no_traceback(args, message):
