@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 
 RQ1_TRAJECTORIES ?= 2000
 
-.PHONY: setup demo test bench report rq1 clean
+.PHONY: setup demo test bench report rq1 alpha clean
 
 $(BIN)/mortar-bench: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mortar-bench needs Python 3.11 (set PYTHON=...)"; exit 2; }
@@ -40,6 +40,17 @@ report: bench
 # Cells already done are skipped, so an interrupted run resumes.
 rq1: setup
 	$(BIN)/mortar-bench rq1 --backend mujoco --trajectories $(RQ1_TRAJECTORIES)
+
+# The patch scale α: repair-eval of the noisy scripted policy with each α on the predictors
+# of `make rq1` (results/alpha/; the README's α table).
+ALPHA_TASKS ?= cube_stack ball_balance peg_in_hole
+alpha: setup
+	@mkdir -p results/alpha
+	@for task in $(ALPHA_TASKS); do for a in 0.5 1 2; do \
+	    out=results/alpha/mujoco_$${task}_alpha$$a.json; \
+	    $(BIN)/mortar-bench repair-eval --predictor .cache/predictors/mujoco_$${task}_scripted_standard.pt \
+	        --episodes 100 --alpha $$a --json > $$out.tmp && mv $$out.tmp $$out || exit 1; \
+	done; done
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .benchmarks
