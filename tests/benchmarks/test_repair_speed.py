@@ -10,9 +10,10 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from mortar_bench.mortar import MortarRepairer, TorchMortarRepairer, fit
+from mortar_bench.tasks import TASKS
 from tests.mortar.synthetic import synthetic_dataset
 
-OBS_DIM = 18  # the largest observation among the tasks (cube_stack, peg_in_hole)
+OBS_DIM = max(t.obs_dim for t in TASKS.values())  # the largest observation among the tasks (cube_stack)
 
 
 @pytest.fixture(scope="module")
