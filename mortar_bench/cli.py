@@ -259,7 +259,15 @@ def _cmd_zoo(args: argparse.Namespace) -> int:
     if not rows:
         print("the zoo is empty; add policies with `mortar-bench train ... --add-to-zoo`")
         return 0
-    fmt = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
+    fmt = lambda v: "–" if v is None else f"{v:.2f}"  # noqa: E731
+    if args.markdown:
+        print("| backend | task | algo | steps | wall time | standard | strict | note |")
+        print("|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            steps = f"{r['timesteps']:,}" + (" (early stop)" if r.get("stopped_early") else "")
+            print(f"| {r['backend']} | {r['task']} | {r['algo']} | {steps} | {r['wall_seconds'] / 60:.1f} min | "
+                  f"{fmt(r['success_standard'])} | {fmt(r['success_strict'])} | {r['note']} |")
+        return 0
     print(f"{'backend':<9} {'task':<13} {'algo':<5} {'steps':>9} {'minutes':>7} {'standard':>8} {'strict':>6}  note")
     for r in rows:
         print(f"{r['backend']:<9} {r['task']:<13} {r['algo']:<5} {r['timesteps']:>9} {r['wall_seconds'] / 60:7.1f} "
@@ -379,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("zoo", help="the shipped trained policies and their measured success")
     p.add_argument("--json", action="store_true", help="print the manifest as JSON")
+    p.add_argument("--markdown", action="store_true", help="print the table as Markdown (the README's zoo table)")
     p.set_defaults(func=_cmd_zoo)
     return parser
 

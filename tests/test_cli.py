@@ -63,6 +63,8 @@ def test_zoo_lists_the_manifest_and_rollout_uses_it():
     assert proc.returncode == 0 and json.loads(proc.stdout) == manifest()
     if not manifest():
         pytest.skip("the zoo is empty")
+    table = run("zoo", "--markdown").stdout.splitlines()
+    assert len(table) == 2 + len(manifest()) and table[0].startswith("| backend | task | algo |")
     row = manifest()[0]
     proc = run("rollout", "--backend", row["backend"], "--task", row["task"], "--policy", f"zoo:{row['algo']}",
                "--episodes", "2", "--json")
