@@ -16,6 +16,8 @@ from mortar_bench.policies.hyperparams import hyperparameters
 
 CHECKPOINT_EVERY = 50_000  # environment steps
 SUCCESS_WINDOW = 100  # training episodes behind the early-stop success rate
+STOP_EVAL_EPISODES = 20  # deterministic episodes that confirm an early stop
+STOP_EVAL_SEED = 10_000  # their first seed, apart from the zoo's evaluation seeds 0..99
 
 
 def algorithm_class(algo: str):
@@ -138,6 +140,23 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
             return None
         return float(np.mean([e["is_success"] for e in episodes]))
 
+    eval_env = None
+
+    def deterministic_success() -> float:
+        """Success of the deterministic policy, which is what the zoo ships: a stochastic
+        policy's training success can be above it (ball_catch: 0.95 against 0.85)."""
+        nonlocal eval_env
+        from mortar_bench.env import MortarEnv
+        from mortar_bench.rollout import run_episodes
+
+        eval_env = eval_env or MortarEnv(task, backend=backend)
+
+        def act(obs: np.ndarray) -> np.ndarray:
+            return model.predict(venv.normalize_obs(obs.astype(np.float32)), deterministic=True)[0]
+
+        episodes = run_episodes(eval_env, act, STOP_EVAL_EPISODES, seed=STOP_EVAL_SEED)
+        return float(np.mean([e.robustness["standard"] > 0 for e in episodes]))
+
     class Progress(BaseCallback):
         def _on_training_start(self) -> None:
             self.bar = tqdm(total=total, initial=self.model.num_timesteps, desc=f"{algo} {task}@{backend}",
@@ -152,13 +171,16 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
             run.save(self.model, venv, elapsed)
             self.next_checkpoint += CHECKPOINT_EVERY
             success = training_success()
+            # rl-zoo's StopTrainingOnRewardThreshold, on success instead of return and confirmed
+            # with deterministic actions: easy tasks need far fewer steps than the budget, and
+            # the wall time goes to the hard ones.
+            candidate = stop_at is not None and success is not None and success >= stop_at
+            confirmed = deterministic_success() if candidate else None
             returns = [e["r"] for e in self.model.ep_info_buffer]
             run.log_progress({"timesteps": int(self.model.num_timesteps), "wall_seconds": round(elapsed, 1),
-                              "train_success": success,
+                              "train_success": success, "deterministic_success": confirmed,
                               "episode_return": float(np.mean(returns)) if returns else None})
-            # rl-zoo's StopTrainingOnRewardThreshold, on success instead of return: easy tasks
-            # need far fewer steps than the budget, and the wall time goes to the hard ones.
-            return not (stop_at is not None and success is not None and success >= stop_at)
+            return not (confirmed is not None and confirmed >= stop_at)
 
         def _on_training_end(self) -> None:
             self.bar.close()
@@ -166,6 +188,8 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
     remaining = 0 if previous and previous.get("stopped_early") else total - model.num_timesteps
     if remaining > 0:
         model.learn(total_timesteps=remaining, callback=Progress(), reset_num_timesteps=previous is None)
+    if eval_env is not None:
+        eval_env.close()
     wall = elapsed_before + time.perf_counter() - start
     final = run.save(model, venv, wall, name="final", stopped_early=model.num_timesteps < total)
     venv.close()

@@ -35,11 +35,13 @@ def test_training_stops_once_successful_and_resume_keeps_it_stopped(tmp_path, mo
     monkeypatch.setattr(train_module, "hyperparameters", lambda algo, task: {**hp, "stop_at_success": 0.0})
     monkeypatch.setattr(train_module, "CHECKPOINT_EVERY", 512)
     monkeypatch.setattr(train_module, "SUCCESS_WINDOW", 1)
+    monkeypatch.setattr(train_module, "STOP_EVAL_EPISODES", 2)
     hp["model"] = {**hp["model"], "n_steps": 512, "batch_size": 64, "n_epochs": 1}
     run = train("mujoco", "point_reach", "ppo", steps=8192, n_envs=1, run_dir=tmp_path / "run")
     assert 512 <= run["timesteps"] < 8192
     curve = [json.loads(line) for line in (tmp_path / "run" / "progress.jsonl").read_text().splitlines()]
     assert curve[-1]["train_success"] is not None and curve[-1]["timesteps"] == run["timesteps"]
+    assert curve[-1]["deterministic_success"] is not None  # the stop was confirmed without noise
     again = train("mujoco", "point_reach", "ppo", steps=8192, n_envs=1, run_dir=tmp_path / "run", resume=True)
     assert again["timesteps"] == run["timesteps"]
 
