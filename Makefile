@@ -24,12 +24,16 @@ demo: setup
 test: setup
 	$(BIN)/python -m pytest
 
-# Speed figures for the README: env.step vs raw physics, measured in one run.
+# Speed figures for the README, each measured against its baseline in the same run:
+# env.step vs raw physics (step_speed.json) and MORTAR vs torch autograd (repair_speed.json).
 bench: setup
 	@mkdir -p results/benchmarks
-	$(BIN)/python -m pytest tests/benchmarks --benchmark-only -rxX -s \
+	$(BIN)/python -m pytest tests/benchmarks/test_step_speed.py --benchmark-only -rxX -s \
 	    --benchmark-json=results/benchmarks/step_speed.json.tmp
 	mv results/benchmarks/step_speed.json.tmp results/benchmarks/step_speed.json
+	$(BIN)/python -m pytest tests/benchmarks/test_repair_speed.py --benchmark-only -rxX -s \
+	    --benchmark-json=results/benchmarks/repair_speed.json.tmp
+	mv results/benchmarks/repair_speed.json.tmp results/benchmarks/repair_speed.json
 
 # Cross-backend table (results/backends.md, .json) with the benchmark's speed figures.
 report: bench
