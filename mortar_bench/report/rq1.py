@@ -15,7 +15,8 @@ PAPER_RQ1 = "accuracy 0.83–0.94, F1 0.80–0.94, AUC 0.88–0.98"
 
 def collection_summary(dataset, path: Path) -> dict[str, Any]:
     """What ``collect --json`` prints and ``*_collect.json`` holds."""
-    return {"dataset": str(path), "sigma": dataset.meta["sigma"], "noise_search": dataset.meta["noise_search"],
+    return {"dataset": str(path), "policy_id": dataset.meta.get("policy_id"), "sigma": dataset.meta["sigma"],
+            "noise_search": dataset.meta["noise_search"],
             "dropped_sim_errors": dataset.meta["dropped_sim_errors"], **dataset.summary()}
 
 
@@ -34,9 +35,10 @@ def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], traject
             force: bool = False, progress: bool = False) -> list[str]:
     """``collect --noise auto`` and ``fit`` for every task x policy, one JSON pair per cell.
 
-    A cell whose two JSON files exist is skipped unless ``force``, so an interrupted grid
-    resumes where it stopped; a zoo policy the zoo does not have is skipped with a message
-    (the grid uses zoo policies *where they exist*). Returns the stems written.
+    A cell whose two JSON files exist is skipped unless ``force`` (an interrupted grid resumes
+    where it stopped) or unless they came from a zoo policy that has since been re-trained. A
+    zoo policy the zoo does not have is skipped with a message: the grid uses zoo policies
+    *where they exist*. Returns the stems written.
     """
     from mortar_bench.mortar import fit
     from mortar_bench.mortar.collect import collect
@@ -47,15 +49,17 @@ def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], traject
         for policy in policies:
             name = stem(backend, task, policy)
             collected, fitted = folder / f"{name}_collect.json", folder / f"{name}_fit.json"
-            if not force and collected.exists() and fitted.exists():
-                print(f"rq1: {name} done already (--force to redo)", file=sys.stderr)
-                continue
+            policy_id = policy
             if policy.startswith("zoo:"):
                 try:
-                    zoo_row(backend, task, policy.split(":", 1)[1])
+                    policy_id = "sha256:" + zoo_row(backend, task, policy.split(":", 1)[1])["sha256"]
                 except PolicyFileError as err:
                     print(f"rq1: skipping {name}: {err}", file=sys.stderr)
                     continue
+            if not force and fitted.exists() and collected.exists() and \
+                    json.loads(collected.read_text()).get("policy_id") in (None, policy_id):
+                print(f"rq1: {name} done already (--force to redo)", file=sys.stderr)
+                continue
             print(f"rq1: {name}: collecting {trajectories} trajectories", file=sys.stderr)
             dataset = collect(backend, task, policy, trajectories, "auto", jobs=jobs, progress=progress)
             path = dataset.save(datasets / f"{backend}_{task}_{policy.replace(':', '-')}.npz")

@@ -15,7 +15,8 @@ def test_grid_writes_each_cell_skips_absent_zoo_policies_and_resumes(tmp_path, m
     def fake_collect(backend, task, policy, trajectories, sigma, **kwargs):
         calls.append((task, policy, sigma))
         ds = synthetic_dataset(trajectories=40, length=5)
-        ds.meta.update(noise_search=[], dropped_sim_errors=0, sigma=0.3)
+        policy_id = "sha256:" + zoo.zoo_row(backend, task, policy[4:])["sha256"] if policy.startswith("zoo:") else policy
+        ds.meta.update(noise_search=[], dropped_sim_errors=0, sigma=0.3, policy_id=policy_id)
         return ds
 
     monkeypatch.setattr(collect_module, "collect", fake_collect)
@@ -30,3 +31,26 @@ def test_grid_writes_each_cell_skips_absent_zoo_policies_and_resumes(tmp_path, m
 
     assert run_rq1(*args) == [] and len(calls) == 1  # resumed: nothing redone
     assert run_rq1(*args, force=True) == ["mujoco_point_reach"] and len(calls) == 2
+
+
+def test_a_retrained_zoo_policy_makes_its_cell_stale(tmp_path, monkeypatch):
+    from mortar_bench.mortar import collect as collect_module
+
+    monkeypatch.setattr(zoo, "MANIFEST", tmp_path / "manifest.json")
+    row = {"backend": "mujoco", "task": "point_reach", "algo": "ppo", "sha256": "a" * 64}
+    zoo.MANIFEST.write_text(json.dumps([row]))
+    calls = []
+
+    def fake_collect(backend, task, policy, trajectories, sigma, **kwargs):
+        calls.append(policy)
+        ds = synthetic_dataset(trajectories=40, length=5)
+        ds.meta.update(noise_search=[], dropped_sim_errors=0, sigma=0.3,
+                       policy_id="sha256:" + zoo.zoo_row(backend, task, "ppo")["sha256"])
+        return ds
+
+    monkeypatch.setattr(collect_module, "collect", fake_collect)
+    args = ("mujoco", ["point_reach"], ["zoo:ppo"], 40, 1, tmp_path / "rq1", tmp_path / "ds", tmp_path / "pred")
+    assert run_rq1(*args) == ["mujoco_point_reach_zoo-ppo"]
+    assert run_rq1(*args) == []
+    zoo.MANIFEST.write_text(json.dumps([{**row, "sha256": "b" * 64}]))  # re-trained
+    assert run_rq1(*args) == ["mujoco_point_reach_zoo-ppo"] and len(calls) == 2
