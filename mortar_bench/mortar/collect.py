@@ -177,12 +177,12 @@ def collect(backend: str, task: str, policy: str, trajectories: int, sigma: floa
         sigma, search = find_noise(backend, task, policy, jobs=jobs, progress=progress)
     seeds = list(range(seed, seed + trajectories))
     trajs = run_trajectories(backend, task, policy, float(sigma), seeds, jobs, progress)
-    if policy_id is None and policy.startswith("zoo:"):
-        from mortar_bench.policies.zoo import zoo_row
+    if policy_id is None:
+        from mortar_bench.policies.zoo import policy_id as zoo_policy_id
 
-        policy_id = "sha256:" + zoo_row(backend, task, policy.split(":", 1)[1])["sha256"]
+        policy_id = zoo_policy_id(backend, task, policy)
     meta = {
-        "backend": backend, "task": task, "policy": policy, "policy_id": policy_id or policy,
+        "backend": backend, "task": task, "policy": policy, "policy_id": policy_id,
         "sigma": float(sigma), "noise_correlation_s": NOISE_CORRELATION, "noise_search": search, "seeds": [seed, seed + trajectories - 1],
         "specs": list(trajs[0].robustness), "code_version": code_version(),
         "obs_dim": int(trajs[0].obs.shape[1]), "act_dim": int(trajs[0].act.shape[1]),

@@ -147,7 +147,7 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
         policy's training success can be above it (ball_catch: 0.95 against 0.85)."""
         nonlocal eval_env
         from mortar_bench.env import MortarEnv
-        from mortar_bench.rollout import run_episodes
+        from mortar_bench.rollout import run_episodes, summarise
 
         eval_env = eval_env or MortarEnv(task, backend=backend)
 
@@ -155,7 +155,7 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
             return model.predict(venv.normalize_obs(obs.astype(np.float32)), deterministic=True)[0]
 
         episodes = run_episodes(eval_env, act, STOP_EVAL_EPISODES, seed=STOP_EVAL_SEED)
-        return float(np.mean([e.robustness["standard"] > 0 for e in episodes]))
+        return summarise(episodes)["standard"]["success_rate"]
 
     class Progress(BaseCallback):
         def _on_training_start(self) -> None:
@@ -191,8 +191,9 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
     if eval_env is not None:
         eval_env.close()
     wall = elapsed_before + time.perf_counter() - start
-    final = run.save(model, venv, wall, name="final", stopped_early=model.num_timesteps < total)
+    stopped_early = model.num_timesteps < total
+    final = run.save(model, venv, wall, name="final", stopped_early=stopped_early)
     venv.close()
     return {"run_dir": str(run.folder), "policy": str(final), "timesteps": int(model.num_timesteps),
-            "wall_seconds": wall, "stopped_early": model.num_timesteps < total, "hyperparameters": hp,
+            "wall_seconds": wall, "stopped_early": stopped_early, "hyperparameters": hp,
             "seed": seed, "n_envs": n_envs}

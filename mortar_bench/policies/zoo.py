@@ -80,6 +80,14 @@ def zoo_row(backend: str, task: str, algo: str) -> dict[str, Any]:
     return row
 
 
+def policy_id(backend: str, task: str, policy: str) -> str:
+    """What identifies a policy kind in a dataset's metadata: a zoo policy's file checksum
+    (so that results made with it go stale when it is re-trained), else the kind's name."""
+    if not policy.startswith("zoo:"):
+        return policy
+    return "sha256:" + zoo_row(backend, task, policy.split(":", 1)[1])["sha256"]
+
+
 def load_zoo_policy(backend: str, task: str, algo: str) -> NumpyActor:
     """The zoo's policy for this backend, task and algorithm, after checking its files."""
     row = zoo_row(backend, task, algo)

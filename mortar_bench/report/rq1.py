@@ -42,22 +42,20 @@ def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], traject
     """
     from mortar_bench.mortar import fit
     from mortar_bench.mortar.collect import collect
-    from mortar_bench.policies.zoo import PolicyFileError, zoo_row
+    from mortar_bench.policies.zoo import PolicyFileError, policy_id
 
     written = []
     for task in tasks:
         for policy in policies:
             name = stem(backend, task, policy)
             collected, fitted = folder / f"{name}_collect.json", folder / f"{name}_fit.json"
-            policy_id = policy
-            if policy.startswith("zoo:"):
-                try:
-                    policy_id = "sha256:" + zoo_row(backend, task, policy.split(":", 1)[1])["sha256"]
-                except PolicyFileError as err:
-                    print(f"rq1: skipping {name}: {err}", file=sys.stderr)
-                    continue
+            try:
+                current = policy_id(backend, task, policy)
+            except PolicyFileError as err:
+                print(f"rq1: skipping {name}: {err}", file=sys.stderr)
+                continue
             if not force and fitted.exists() and collected.exists() and \
-                    json.loads(collected.read_text()).get("policy_id") in (None, policy_id):
+                    json.loads(collected.read_text()).get("policy_id") in (None, current):
                 print(f"rq1: {name} done already (--force to redo)", file=sys.stderr)
                 continue
             print(f"rq1: {name}: collecting {trajectories} trajectories", file=sys.stderr)

@@ -15,8 +15,7 @@ def test_grid_writes_each_cell_skips_absent_zoo_policies_and_resumes(tmp_path, m
     def fake_collect(backend, task, policy, trajectories, sigma, **kwargs):
         calls.append((task, policy, sigma))
         ds = synthetic_dataset(trajectories=40, length=5)
-        policy_id = "sha256:" + zoo.zoo_row(backend, task, policy[4:])["sha256"] if policy.startswith("zoo:") else policy
-        ds.meta.update(noise_search=[], dropped_sim_errors=0, sigma=0.3, policy_id=policy_id)
+        ds.meta.update(noise_search=[], dropped_sim_errors=0, sigma=0.3, policy_id=zoo.policy_id(backend, task, policy))
         return ds
 
     monkeypatch.setattr(collect_module, "collect", fake_collect)
@@ -44,8 +43,7 @@ def test_a_retrained_zoo_policy_makes_its_cell_stale(tmp_path, monkeypatch):
     def fake_collect(backend, task, policy, trajectories, sigma, **kwargs):
         calls.append(policy)
         ds = synthetic_dataset(trajectories=40, length=5)
-        ds.meta.update(noise_search=[], dropped_sim_errors=0, sigma=0.3,
-                       policy_id="sha256:" + zoo.zoo_row(backend, task, "ppo")["sha256"])
+        ds.meta.update(noise_search=[], dropped_sim_errors=0, sigma=0.3, policy_id=zoo.policy_id(backend, task, policy))
         return ds
 
     monkeypatch.setattr(collect_module, "collect", fake_collect)
