@@ -265,6 +265,8 @@ def _cmd_zoo(args: argparse.Namespace) -> int:
         print("|---|---|---|---|---|---|---|---|")
         for r in rows:
             steps = f"{r['timesteps']:,}" + (" (early stop)" if r.get("stopped_early") else "")
+            if r.get("resumed_at"):
+                steps += " (resumed at " + ", ".join(f"{t:,}" for t in r["resumed_at"]) + ")"
             print(f"| {r['backend']} | {r['task']} | {r['algo']} | {steps} | {r['wall_seconds'] / 60:.1f} min | "
                   f"{fmt(r['success_standard'])} | {fmt(r['success_strict'])} | {r['note']} |")
         return 0

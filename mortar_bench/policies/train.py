@@ -75,7 +75,8 @@ class Run:
     def state(self) -> dict[str, Any] | None:
         return json.loads(self.state_file.read_text()) if self.state_file.exists() else None
 
-    def save(self, model, venv, elapsed: float, name: str = "checkpoint", stopped_early: bool = False) -> Path:
+    def save(self, model, venv, elapsed: float, name: str = "checkpoint", stopped_early: bool = False,
+             resumed_at: list[int] = ()) -> Path:
         zip_path = self.folder / f"{name}.zip"
         tmp = self.folder / f".{name}.tmp.zip"
         model.save(tmp)
@@ -83,7 +84,8 @@ class Run:
         save_normalizer(venv, self.folder / f"{name}_normalizer.npz")
         state = {"timesteps": int(model.num_timesteps), "wall_seconds": elapsed, "zip": zip_path.name,
                  "sha256": sha256(zip_path), "normalizer": f"{name}_normalizer.npz",
-                 "normalizer_sha256": sha256(self.folder / f"{name}_normalizer.npz"), "stopped_early": stopped_early}
+                 "normalizer_sha256": sha256(self.folder / f"{name}_normalizer.npz"), "stopped_early": stopped_early,
+                 "resumed_at": list(resumed_at)}
         write_atomic(self.state_file, json.dumps(state, indent=1))
         return zip_path
 
@@ -123,11 +125,17 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
     cls = algorithm_class(algo)
     previous = run.state() if resume else None
     elapsed_before = 0.0
+    resumed_at: list[int] = []
     if previous:
         zip_path, norm, previous = run.verified_checkpoint()
         model = cls.load(zip_path, env=venv, device="cpu")
         load_normalizer(venv, norm)
         elapsed_before = previous["wall_seconds"]
+        # A resumed run re-seeds its environments, so it is not the run an uninterrupted
+        # training would have been: the manifest says where that happened.
+        resumed_at = list(previous.get("resumed_at", []))
+        if not previous.get("stopped_early") and model.num_timesteps < total:
+            resumed_at.append(int(model.num_timesteps))
     else:
         model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **hp["model"])
     start = time.perf_counter()
@@ -168,7 +176,7 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
             if self.model.num_timesteps < self.next_checkpoint:
                 return True
             elapsed = elapsed_before + time.perf_counter() - start
-            run.save(self.model, venv, elapsed)
+            run.save(self.model, venv, elapsed, resumed_at=resumed_at)
             self.next_checkpoint += CHECKPOINT_EVERY
             success = training_success()
             # rl-zoo's StopTrainingOnRewardThreshold, on success instead of return and confirmed
@@ -192,8 +200,8 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
         eval_env.close()
     wall = elapsed_before + time.perf_counter() - start
     stopped_early = model.num_timesteps < total
-    final = run.save(model, venv, wall, name="final", stopped_early=stopped_early)
+    final = run.save(model, venv, wall, name="final", stopped_early=stopped_early, resumed_at=resumed_at)
     venv.close()
     return {"run_dir": str(run.folder), "policy": str(final), "timesteps": int(model.num_timesteps),
-            "wall_seconds": wall, "stopped_early": stopped_early, "hyperparameters": hp,
+            "wall_seconds": wall, "stopped_early": stopped_early, "resumed_at": resumed_at, "hyperparameters": hp,
             "seed": seed, "n_envs": n_envs}

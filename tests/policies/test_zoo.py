@@ -23,9 +23,11 @@ def temp_zoo(tmp_path, monkeypatch):
     return tmp_path / "zoo"
 
 
-def test_resume_continues_from_the_checkpoint(tiny_run, tmp_path):
+def test_resume_continues_from_the_checkpoint_and_records_where(tiny_run, tmp_path):
+    assert tiny_run["resumed_at"] == []
     more = train("mujoco", "point_reach", "ppo", steps=2048, n_envs=1, run_dir=tiny_run["run_dir"], resume=True)
     assert more["timesteps"] >= 2048 and more["wall_seconds"] > tiny_run["wall_seconds"]
+    assert more["resumed_at"] == [tiny_run["timesteps"]]  # the manifest row will say so
 
 
 def test_training_stops_once_successful_and_resume_keeps_it_stopped(tmp_path, monkeypatch):
@@ -43,7 +45,7 @@ def test_training_stops_once_successful_and_resume_keeps_it_stopped(tmp_path, mo
     assert curve[-1]["train_success"] is not None and curve[-1]["timesteps"] == run["timesteps"]
     assert curve[-1]["deterministic_success"] is not None  # the stop was confirmed without noise
     again = train("mujoco", "point_reach", "ppo", steps=8192, n_envs=1, run_dir=tmp_path / "run", resume=True)
-    assert again["timesteps"] == run["timesteps"]
+    assert again["timesteps"] == run["timesteps"] and again["resumed_at"] == []  # nothing was trained
 
 
 def test_numpy_actor_matches_sb3_deterministic_actions(tiny_run):
