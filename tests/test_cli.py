@@ -72,7 +72,10 @@ def test_zoo_lists_the_manifest_and_rollout_uses_it():
     assert json.loads(proc.stdout)["specs"]["standard"]["episodes"] == 2
 
 
-def test_a_policy_missing_from_the_zoo_is_a_clear_error():
-    proc = run("rollout", "--backend", "pybullet", "--task", "ball_catch", "--policy", "zoo:trpo")
-    assert proc.returncode == 2
-    assert "no trpo policy for ball_catch on pybullet; train one with: mortar-bench train" in proc.stderr
+def test_a_policy_missing_from_the_zoo_is_a_clear_error(tmp_path, monkeypatch, capsys):
+    from mortar_bench.policies import zoo
+
+    # an empty zoo: the shipped one holds every policy
+    monkeypatch.setattr(zoo, "MANIFEST", tmp_path / "manifest.json")
+    assert main(["rollout", "--backend", "pybullet", "--task", "ball_catch", "--policy", "zoo:trpo"]) == 2
+    assert "no trpo policy for ball_catch on pybullet; train one with: mortar-bench train" in capsys.readouterr().err
