@@ -7,7 +7,7 @@ import json
 import time
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -76,7 +76,7 @@ class Run:
         return json.loads(self.state_file.read_text()) if self.state_file.exists() else None
 
     def save(self, model, venv, elapsed: float, name: str = "checkpoint", stopped_early: bool = False,
-             resumed_at: list[int] = ()) -> Path:
+             resumed_at: Sequence[int] = ()) -> Path:
         zip_path = self.folder / f"{name}.zip"
         tmp = self.folder / f".{name}.tmp.zip"
         model.save(tmp)

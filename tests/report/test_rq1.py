@@ -1,15 +1,18 @@
 """The RQ1 grid: one collect + fit per task x policy, resumable, zoo policies where they exist."""
 import json
 
+import pytest
+
 from mortar_bench.policies import zoo
 from mortar_bench.report.rq1 import run_rq1
 from tests.mortar.synthetic import synthetic_dataset
 
 
-def test_grid_writes_each_cell_skips_absent_zoo_policies_and_resumes(tmp_path, monkeypatch, capsys):
+@pytest.fixture
+def collect_calls(monkeypatch):
+    """Replaces collection (minutes per cell) with a synthetic dataset; records each call."""
     from mortar_bench.mortar import collect as collect_module
 
-    monkeypatch.setattr(zoo, "MANIFEST", tmp_path / "empty_manifest.json")  # a zoo without policies
     calls = []
 
     def fake_collect(backend, task, policy, trajectories, sigma, **kwargs):
@@ -19,36 +22,30 @@ def test_grid_writes_each_cell_skips_absent_zoo_policies_and_resumes(tmp_path, m
         return ds
 
     monkeypatch.setattr(collect_module, "collect", fake_collect)
+    return calls
+
+
+def test_grid_writes_each_cell_skips_absent_zoo_policies_and_resumes(tmp_path, monkeypatch, capsys, collect_calls):
+    monkeypatch.setattr(zoo, "MANIFEST", tmp_path / "empty_manifest.json")  # a zoo without policies
     folder = tmp_path / "rq1"
     args = ("mujoco", ["point_reach"], ["scripted", "zoo:trpo"], 40, 1, folder, tmp_path / "ds", tmp_path / "pred")
     assert run_rq1(*args) == ["mujoco_point_reach"]
-    assert calls == [("point_reach", "scripted", "auto")]
+    assert collect_calls == [("point_reach", "scripted", "auto")]
     assert "skipping mujoco_point_reach_zoo-trpo" in capsys.readouterr().err
     fitted = json.loads((folder / "mujoco_point_reach_fit.json").read_text())
     assert set(fitted["specs"]) == {"standard"} and 0 <= fitted["specs"]["standard"]["accuracy"] <= 1
     assert json.loads((folder / "mujoco_point_reach_collect.json").read_text())["trajectories"] == 40
 
-    assert run_rq1(*args) == [] and len(calls) == 1  # resumed: nothing redone
-    assert run_rq1(*args, force=True) == ["mujoco_point_reach"] and len(calls) == 2
+    assert run_rq1(*args) == [] and len(collect_calls) == 1  # resumed: nothing redone
+    assert run_rq1(*args, force=True) == ["mujoco_point_reach"] and len(collect_calls) == 2
 
 
-def test_a_retrained_zoo_policy_makes_its_cell_stale(tmp_path, monkeypatch):
-    from mortar_bench.mortar import collect as collect_module
-
+def test_a_retrained_zoo_policy_makes_its_cell_stale(tmp_path, monkeypatch, collect_calls):
     monkeypatch.setattr(zoo, "MANIFEST", tmp_path / "manifest.json")
     row = {"backend": "mujoco", "task": "point_reach", "algo": "ppo", "sha256": "a" * 64}
     zoo.MANIFEST.write_text(json.dumps([row]))
-    calls = []
-
-    def fake_collect(backend, task, policy, trajectories, sigma, **kwargs):
-        calls.append(policy)
-        ds = synthetic_dataset(trajectories=40, length=5)
-        ds.meta.update(noise_search=[], dropped_sim_errors=0, sigma=0.3, policy_id=zoo.policy_id(backend, task, policy))
-        return ds
-
-    monkeypatch.setattr(collect_module, "collect", fake_collect)
     args = ("mujoco", ["point_reach"], ["zoo:ppo"], 40, 1, tmp_path / "rq1", tmp_path / "ds", tmp_path / "pred")
     assert run_rq1(*args) == ["mujoco_point_reach_zoo-ppo"]
     assert run_rq1(*args) == []
     zoo.MANIFEST.write_text(json.dumps([{**row, "sha256": "b" * 64}]))  # re-trained
-    assert run_rq1(*args) == ["mujoco_point_reach_zoo-ppo"] and len(calls) == 2
+    assert run_rq1(*args) == ["mujoco_point_reach_zoo-ppo"] and len(collect_calls) == 2
