@@ -2,6 +2,9 @@
 #   make demo   set up .venv and run the main job on the default backend (MuJoCo)
 #   make test   set up .venv and run the test suite
 PYTHON ?= python3.11
+# Extra pip options, e.g. PIP_INSTALL_ARGS="--extra-index-url https://download.pytorch.org/whl/cpu"
+# where pip would otherwise pick torch's CUDA build (PIP_* environment variables pass through too).
+PIP_INSTALL_ARGS ?=
 VENV   := .venv
 BIN    := $(VENV)/bin
 
@@ -13,7 +16,7 @@ $(BIN)/mortar-bench: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mortar-bench needs Python 3.11 (set PYTHON=...)"; exit 2; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e ".[all,dev]"
+	$(BIN)/pip install --quiet $(PIP_INSTALL_ARGS) -e ".[all,dev]"
 	@touch $@
 
 setup: $(BIN)/mortar-bench
@@ -26,17 +29,17 @@ test: setup
 
 # Speed figures for the README, each measured against its baseline in the same run:
 # env.step vs raw physics (step_speed.json) and MORTAR vs torch autograd (repair_speed.json).
+# Both files are written even when a target is missed; the missed target fails the target.
 bench: setup
 	@mkdir -p results/benchmarks
-	$(BIN)/python -m pytest tests/benchmarks/test_step_speed.py --benchmark-only -rxX -s \
-	    --benchmark-json=results/benchmarks/step_speed.json.tmp
-	mv results/benchmarks/step_speed.json.tmp results/benchmarks/step_speed.json
-	$(BIN)/python -m pytest tests/benchmarks/test_repair_speed.py --benchmark-only -rxX -s \
-	    --benchmark-json=results/benchmarks/repair_speed.json.tmp
-	mv results/benchmarks/repair_speed.json.tmp results/benchmarks/repair_speed.json
+	@status=0; for name in step_speed repair_speed; do \
+	    $(BIN)/python -m pytest tests/benchmarks/test_$$name.py --benchmark-only -s \
+	        --benchmark-json=results/benchmarks/$$name.json.tmp || status=1; \
+	    mv results/benchmarks/$$name.json.tmp results/benchmarks/$$name.json; \
+	done; exit $$status
 
-# Cross-backend table (results/backends.md, .json) with the benchmark's speed figures.
-report: bench
+# Cross-backend table (results/backends.md, .json), with the speed figures of the last `make bench`.
+report: setup
 	$(BIN)/mortar-bench backends-report --episodes 50
 
 # RQ1: noisy datasets (git-ignored .cache/) and predictors for every task on MuJoCo with the

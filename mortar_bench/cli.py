@@ -9,6 +9,7 @@ from typing import Sequence
 
 from mortar_bench import __version__
 from mortar_bench.backends import BackendNotInstalledError, backend_entries
+from mortar_bench.io import InputFileError, check_file
 from mortar_bench.mortar.repair import ALPHA
 from mortar_bench.policies.zoo import PolicyFileError
 from mortar_bench.policies.base import POLICY_KINDS
@@ -16,6 +17,7 @@ from mortar_bench.tasks import TASKS, UnknownNameError
 from mortar_bench.tasks.stl import describe
 
 EXIT_USAGE = 2
+DEFAULT_BENCHMARKS = "results/benchmarks/step_speed.json"
 
 
 class UsageError(ValueError):
@@ -90,10 +92,15 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 def _cmd_backends_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from mortar_bench.report.backends import run_report, write_report
+    from mortar_bench.report.backends import run_report, speed_rows, write_report
 
+    if args.benchmarks is None:
+        benchmarks = Path(DEFAULT_BENCHMARKS)  # figures if `make bench` has run, else none
+    else:
+        benchmarks = check_file(args.benchmarks, "a pytest-benchmark JSON file from `make bench`", "Make one with: make bench")
+    speed_rows(benchmarks)  # a damaged file fails now, not after every cell has run
     results = run_report(args.episodes, args.seed, args.jobs, progress=sys.stderr.isatty())
-    md, js = write_report(results, Path(args.out), Path(args.benchmarks))
+    md, js = write_report(results, Path(args.out), benchmarks)
     print(f"wrote {md} and {js}")
     return 0
 
@@ -146,8 +153,6 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from mortar_bench.report.rq1 import fit_summary
 
     path = Path(args.dataset)
-    if not path.exists():
-        raise UsageError(f"dataset {path} does not exist; make one with `mortar-bench collect`")
     dataset = Dataset.load(path)
     specs = list(dataset.scores) if args.spec == "all" else [args.spec]
     for spec in specs:
@@ -172,12 +177,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
 
 def _cmd_repair_eval(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from mortar_bench.mortar.evaluate import evaluate_repair
 
-    if not Path(args.predictor).exists():
-        raise UsageError(f"predictor {args.predictor} does not exist; train one with `mortar-bench fit`")
     report = evaluate_repair(args.predictor, args.episodes, args.alpha, args.noise, args.jobs, args.seed)
     if args.json:
         print(json.dumps(report))
@@ -324,8 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
     _add_jobs(p)
     p.add_argument("--out", default="results", help="folder for backends.md and backends.json (default: results)")
-    p.add_argument("--benchmarks", default="results/benchmarks/step_speed.json",
-                   help="pytest-benchmark JSON whose speed figures go in the report")
+    p.add_argument("--benchmarks", help=f"pytest-benchmark JSON whose speed figures go in the report "
+                   f"(default: {DEFAULT_BENCHMARKS} if it exists)")
     p.set_defaults(func=_cmd_backends_report)
 
     p = sub.add_parser("collect", help="noisy rollouts of a policy, every (s, a) labelled with its trajectory's STL score")
@@ -398,7 +399,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (UnknownNameError, BackendNotInstalledError, UsageError, PolicyFileError) as err:
+    except (UnknownNameError, BackendNotInstalledError, UsageError, PolicyFileError, InputFileError) as err:
         print(f"mortar-bench: error: {err}", file=sys.stderr)
         return EXIT_USAGE
 

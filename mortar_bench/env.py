@@ -43,6 +43,7 @@ class MortarEnv(gym.Env):
         self._steps = 0
         self._fingers_open = False
         self._released = False
+        self._sim_error: str | None = None
         self._obs = np.zeros(self.task.obs_dim, np.float32)
         self._monitors = self.task.running_monitors()
 
@@ -54,6 +55,7 @@ class MortarEnv(gym.Env):
         self._steps = 0
         self._fingers_open = False
         self._released = False
+        self._sim_error = None
         signals = self.task.signals(self._state)
         self._signals = {k: [v] for k, v in signals.items()}
         for monitor in self._monitors:
@@ -66,6 +68,8 @@ class MortarEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._steps >= self.task.horizon:
             raise RuntimeError(f"the episode is over after {self.task.horizon} steps; call reset()")
+        if self._sim_error is not None:
+            raise RuntimeError(f"the episode ended with a simulation error ({self._sim_error}); call reset()")
         action = self._validated(action)
         self._fingers_open = self.task.fingers_open(self._state) or (self.task.finger_rule_latches and self._fingers_open)
         self._released = self._released or self._fingers_open
@@ -84,6 +88,7 @@ class MortarEnv(gym.Env):
             self._check_sane(state, obs)
         except SimulationError as err:
             self._steps += 1
+            self._sim_error = str(err)
             info.update(sim_error=str(err), robustness={k: float("-inf") for k in self.task.specs}, is_success=False)
             return self._obs.copy(), 0.0, True, False, info
         self._state = state

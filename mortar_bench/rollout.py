@@ -10,7 +10,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mortar_bench.env import MortarEnv
-from mortar_bench.policies import Policy
+from mortar_bench.policies.base import Policy, reset_policy
 
 #: (observations, actions, last info) -> robustness per spec, for envs other than MortarEnv
 Score = Callable[[list, list, dict], dict[str, float]]
@@ -32,7 +32,9 @@ def run_episode(env, policy: Policy, seed: int, score: Score | None = None, reco
     ``score`` turns (observations, actions, last info) into robustness per spec; by default
     it reads ``info["robustness"]`` as :class:`~mortar_bench.env.MortarEnv` provides it.
     ``record`` keeps every observation and executed action (the data MORTAR learns from).
+    A policy with a ``reset(seed)`` method is reset with the episode's seed first.
     """
+    reset_policy(policy, seed)
     obs, info = env.reset(seed=seed)
     observations, actions, steps = [], [], 0
     while True:

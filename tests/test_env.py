@@ -60,6 +60,11 @@ def test_simulation_error_ends_the_episode_without_nan(monkeypatch):
     assert "rejected" in info["sim_error"]
     assert np.all(np.isfinite(obs)) and reward == 0.0
     assert all(v == -math.inf for v in info["robustness"].values())
+    with pytest.raises(RuntimeError, match=r"simulation error \(MuJoCo rejected the accelerations\); call reset"):
+        env.step(np.zeros(3, np.float32))  # the broken simulator is not driven further
+    monkeypatch.undo()
+    env.reset(seed=0)
+    assert not env.step(np.zeros(3, np.float32))[2]  # a reset starts afresh
 
 
 def test_object_through_the_floor_is_a_simulation_error():

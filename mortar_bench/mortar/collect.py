@@ -3,17 +3,16 @@ label every (s_t, a_t) of a trajectory with that trajectory's STL robustness."""
 from __future__ import annotations
 
 import subprocess
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from tqdm import tqdm
 
 from mortar_bench import __version__
 from mortar_bench.mortar.dataset import Dataset
-from mortar_bench.policies import Policy
+from mortar_bench.parallel import map_chunks
+from mortar_bench.policies.base import Policy, reset_policy
 from mortar_bench.rollout import Episode, Score, run_episode
 
 #: seeds of the noise search's pilot runs start here, apart from any dataset's seeds
@@ -39,6 +38,10 @@ class NoisyPolicy:
         self.rho = float(np.exp(-dt / correlation)) if correlation > 0 else 0.0
         self.noise = rng.normal(0.0, sigma, self.low.shape)
 
+    def reset(self, seed: int) -> None:
+        """Resets the wrapped policy; the noise has its own generator, seeded by the caller."""
+        reset_policy(self.policy, seed)
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         action = np.clip(np.asarray(self.policy(obs), dtype=np.float64) + self.noise, self.low, self.high)
         self.noise = self.rho * self.noise + np.sqrt(1.0 - self.rho**2) * self.rng.normal(0.0, self.sigma, self.low.shape)
@@ -53,49 +56,33 @@ def noisy_episode(env, policy: Policy, sigma: float, seed: int, rng: np.random.G
 
 
 @dataclass(frozen=True)
-class _Chunk:
+class _Trajectories:
+    """Picklable job: noisy episodes of one policy for a chunk of seeds."""
+
     backend: str
     task: str
     policy: str
     sigma: float
-    seeds: tuple[int, ...]
     noise_seed: int
 
+    def __call__(self, seeds: tuple[int, ...]) -> list[Episode]:
+        from mortar_bench.env import MortarEnv
+        from mortar_bench.policies import make_policy
 
-def _run_chunk(chunk: _Chunk) -> list[Episode]:
-    from mortar_bench.env import MortarEnv
-    from mortar_bench.policies import make_policy
-
-    env = MortarEnv(chunk.task, backend=chunk.backend)
-    out = []
-    shared = None if chunk.policy == "random" else make_policy(chunk.policy, env.task, backend=chunk.backend)
-    for seed in chunk.seeds:
-        # only the random policy depends on the seed; loading a zoo policy once per chunk
-        policy = shared or make_policy(chunk.policy, env.task, seed=seed, backend=chunk.backend)
-        rng = np.random.default_rng([chunk.noise_seed, seed])
-        out.append(noisy_episode(env, policy, chunk.sigma, seed, rng, dt=env.task.dt))
-    env.close()
-    return out
+        env = MortarEnv(self.task, backend=self.backend)
+        policy = make_policy(self.policy, env.task, backend=self.backend)  # loaded once per chunk
+        try:
+            return [noisy_episode(env, policy, self.sigma, seed, np.random.default_rng([self.noise_seed, seed]),
+                                  dt=env.task.dt) for seed in seeds]
+        finally:
+            env.close()
 
 
 def run_trajectories(backend: str, task: str, policy: str, sigma: float, seeds: Sequence[int],
                      jobs: int = 1, progress: bool = False, desc: str = "collect") -> list[Episode]:
     """Trajectories for ``seeds`` on a process pool, in seed order."""
-    chunks = [_Chunk(backend, task, policy, sigma, tuple(seeds[i:i + CHUNK]), seeds[0] if seeds else 0)
-              for i in range(0, len(seeds), CHUNK)]
-    bar = tqdm(total=len(seeds), desc=desc, unit="traj", disable=not progress, leave=False)
-    results: list[Episode] = []
-    if jobs <= 1:
-        for c in chunks:
-            results += _run_chunk(c)
-            bar.update(len(c.seeds))
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for c, trajs in zip(chunks, pool.map(_run_chunk, chunks)):
-                results += trajs
-                bar.update(len(c.seeds))
-    bar.close()
-    return results
+    job = _Trajectories(backend, task, policy, sigma, seeds[0] if seeds else 0)
+    return map_chunks(job, list(seeds), jobs, CHUNK, progress, desc, "traj")
 
 
 def success_rate(trajectories: list[Episode], spec: str = "standard") -> float:

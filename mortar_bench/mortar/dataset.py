@@ -12,7 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from mortar_bench.io import write_atomic_bytes
+from mortar_bench.io import InputFileError, read_npz, write_atomic_bytes
+
+#: what ``meta["format"]`` says; bumped when the arrays or their meaning change
+FORMAT = "mortar-bench dataset"
+FORMAT_VERSION = 2
+_EXPECTED = f"a dataset written by `mortar-bench collect` ({FORMAT} format {FORMAT_VERSION})"
+_REMEDY = "Make one with: mortar-bench collect --task TASK --out FILE"
 
 
 @dataclass
@@ -47,13 +53,29 @@ class Dataset:
     def save(self, path: str | Path) -> Path:
         buffer = io.BytesIO()
         arrays = {"obs": self.obs, "act": self.act, "traj": self.traj,
-                  "meta": np.array(json.dumps({**self.meta, "summary": self.summary()}))}
+                  "meta": np.array(json.dumps({**self.meta, "format": FORMAT, "format_version": FORMAT_VERSION,
+                                               "summary": self.summary()}))}
         arrays.update({f"score_{k}": v for k, v in self.scores.items()})
         np.savez_compressed(buffer, **arrays)
         return write_atomic_bytes(path, buffer.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> "Dataset":
-        with np.load(path, allow_pickle=False) as f:
-            scores = {k[len("score_"):]: f[k] for k in f.files if k.startswith("score_")}
-            return cls(f["obs"], f["act"], f["traj"], scores, json.loads(str(f["meta"])))
+        """Refuses, with :class:`InputFileError`, anything but a dataset of this format."""
+        f = read_npz(path, _EXPECTED, _REMEDY, keys=("obs", "act", "traj", "meta"))
+        try:
+            meta = json.loads(str(f["meta"]))
+        except json.JSONDecodeError:
+            raise InputFileError(path, "its metadata is not JSON", _EXPECTED, _REMEDY) from None
+        if not isinstance(meta, dict) or meta.get("format", FORMAT) != FORMAT:
+            raise InputFileError(path, "not a mortar-bench dataset", _EXPECTED, _REMEDY)
+        if meta.get("format_version", 1) != FORMAT_VERSION:
+            raise InputFileError(path, f"written in dataset format {meta.get('format_version', 1)}, an incompatible "
+                                 "version", _EXPECTED, _REMEDY)
+        scores = {k[len("score_"):]: v for k, v in f.items() if k.startswith("score_")}
+        n_pairs = f["obs"].shape[0] if f["obs"].ndim == 2 else -1
+        consistent = (n_pairs > 0 and f["act"].shape[:1] == (n_pairs,) and f["traj"].shape == (n_pairs,) and scores
+                      and all(v.ndim == 1 and v.size == int(f["traj"].max()) + 1 for v in scores.values()))
+        if not consistent:
+            raise InputFileError(path, "its arrays do not fit together (truncated or edited)", _EXPECTED, _REMEDY)
+        return cls(f["obs"], f["act"], f["traj"], scores, meta)

@@ -2,14 +2,20 @@
 and the same noise, so the difference is the repair's alone."""
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
 
+from mortar_bench.parallel import map_chunks
+
 #: evaluation episodes start here, apart from dataset and noise-search seeds
 EVAL_SEED_OFFSET = 2_000_000
+
+
+#: episodes per worker task: the predictor and policy load once per chunk
+CHUNK = 10
 
 
 @dataclass(frozen=True)
@@ -20,10 +26,9 @@ class _Job:
     policy: str
     sigma: float
     alpha: float
-    seeds: tuple[int, ...]
 
 
-def _run(job: _Job) -> list[dict[str, Any]]:
+def _run(job: _Job, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
     from mortar_bench.env import MortarEnv
     from mortar_bench.mortar.collect import NoisyPolicy
     from mortar_bench.mortar.predictor import TrainedPredictor
@@ -36,10 +41,9 @@ def _run(job: _Job) -> list[dict[str, Any]]:
     repairer = MortarRepairer(trained.fast(), alpha=job.alpha)
     env = MortarEnv(job.task, backend=job.backend)
     rows = []
-    shared = None if job.policy == "random" else make_policy(job.policy, env.task, backend=job.backend)
-    for seed in job.seeds:
+    base_policy = make_policy(job.policy, env.task, backend=job.backend)
+    for seed in seeds:
         row: dict[str, Any] = {"seed": seed}
-        base_policy = shared or make_policy(job.policy, env.task, seed=seed, backend=job.backend)
         for repaired in (False, True):
             faulty = NoisyPolicy(base_policy, job.sigma,
                                  np.random.default_rng([EVAL_SEED_OFFSET, seed]), env.action_space.low,
@@ -62,10 +66,8 @@ def evaluate_repair(predictor: str, episodes: int, alpha: float, sigma: float | 
     meta = TrainedPredictor.load(predictor).meta
     sigma = float(meta["sigma"]) if sigma is None else sigma
     seeds = [EVAL_SEED_OFFSET + seed + i for i in range(episodes)]
-    chunks = [tuple(seeds[i::jobs]) for i in range(jobs) if seeds[i::jobs]]
-    job = lambda s: _Job(predictor, meta["backend"], meta["task"], meta["policy"], sigma, alpha, s)  # noqa: E731
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        rows = sorted((r for rs in pool.map(_run, [job(c) for c in chunks]) for r in rs), key=lambda r: r["seed"])
+    job = _Job(predictor, meta["backend"], meta["task"], meta["policy"], sigma, alpha)
+    rows = map_chunks(partial(_run, job), seeds, jobs, CHUNK, desc="repair-eval", unit="ep")
     original = np.array([r["original"] for r in rows])
     repaired = np.array([r["repaired"] for r in rows])
     return {

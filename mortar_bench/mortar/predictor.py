@@ -11,11 +11,17 @@ from typing import Any
 
 import numpy as np
 
-from mortar_bench.io import write_atomic_bytes
+from mortar_bench.io import InputFileError, check_file, write_atomic_bytes
 from mortar_bench.mortar.dataset import Dataset
 
 HIDDEN = (64, 64)
 SPLIT = (0.7, 0.1, 0.2)
+
+#: what a checkpoint's ``meta["format"]`` says; bumped when the network or its meta change
+FORMAT = "mortar-bench predictor"
+FORMAT_VERSION = 2
+_EXPECTED = f"a predictor checkpoint written by `mortar-bench fit` ({FORMAT} format {FORMAT_VERSION})"
+_REMEDY = "Make one with: mortar-bench fit --dataset DATASET"
 
 
 class LabelBalanceError(ValueError):
@@ -88,16 +94,42 @@ class TrainedPredictor:
     def save(self, path: str | Path) -> Path:
         torch = _torch()
         buffer = io.BytesIO()
-        torch.save({"state_dict": self.model.state_dict(), "meta": json.dumps(self.meta)}, buffer)
+        meta = {**self.meta, "format": FORMAT, "format_version": FORMAT_VERSION}
+        torch.save({"state_dict": self.model.state_dict(), "meta": json.dumps(meta)}, buffer)
         return write_atomic_bytes(path, buffer.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> "TrainedPredictor":
+        """Tensors and strings only (``weights_only=True``); anything else is an
+        :class:`InputFileError`."""
+        import pickle
+
         torch = _torch()
-        blob = torch.load(path, map_location="cpu", weights_only=True)  # tensors and strings only
-        meta = json.loads(blob["meta"])
+        path = check_file(path, _EXPECTED, _REMEDY)
+        try:
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+        except pickle.UnpicklingError:
+            raise InputFileError(path, "it holds pickled Python objects beyond tensors, which are never loaded",
+                                 _EXPECTED, _REMEDY) from None
+        except (RuntimeError, EOFError, OSError, ValueError) as err:
+            raise InputFileError(path, f"not a torch checkpoint ({str(err).splitlines()[0]})", _EXPECTED,
+                                 _REMEDY) from None
+        try:
+            meta = json.loads(blob["meta"])
+        except (TypeError, KeyError, json.JSONDecodeError):
+            raise InputFileError(path, "not a mortar-bench predictor", _EXPECTED, _REMEDY) from None
+        if not isinstance(meta, dict) or meta.get("format", FORMAT) != FORMAT:
+            raise InputFileError(path, "not a mortar-bench predictor", _EXPECTED, _REMEDY)
+        if meta.pop("format_version", 1) != FORMAT_VERSION:
+            raise InputFileError(path, f"written in an older predictor format, an incompatible version",
+                                 _EXPECTED, _REMEDY)
+        meta.pop("format", None)
         model = build_network(meta["obs_dim"] + meta["act_dim"], tuple(meta["hidden"]))
-        model.load_state_dict(blob["state_dict"])
+        try:
+            model.load_state_dict(blob["state_dict"])
+        except (KeyError, RuntimeError) as err:
+            raise InputFileError(path, f"its weights do not fit its metadata ({str(err).splitlines()[0]})",
+                                 _EXPECTED, _REMEDY) from None
         model.eval()
         return cls(model, meta)
 
@@ -105,11 +137,12 @@ class TrainedPredictor:
         return FastPredictor.from_model(self.model, self.meta)
 
 
-def repair_statistics(dataset: Dataset, spec: str) -> dict[str, Any]:
+def repair_statistics(dataset: Dataset, spec: str, trajectories: np.ndarray) -> dict[str, Any]:
     """ψ_max = mean + 2σ of the trajectory scores; A_min/A_max = mean ∓ 2σ of the actions,
-    within the recorded min/max (paper eq. 6–8)."""
-    scores = dataset.scores[spec]
-    act = dataset.act.astype(np.float64)
+    within the recorded min/max (paper eq. 6–8). From ``trajectories`` alone (the training
+    split): statistics over the test split would leak it into the repairer."""
+    scores = dataset.scores[spec][trajectories]
+    act = dataset.act[np.isin(dataset.traj, trajectories)].astype(np.float64)
     mean, std = act.mean(axis=0), act.std(axis=0)
     return {
         "psi_mean": float(scores.mean()), "psi_std": float(scores.std()),
@@ -183,7 +216,7 @@ def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int
         "sigma": dataset.meta.get("sigma"), "obs_dim": int(dataset.obs.shape[1]), "act_dim": int(dataset.act.shape[1]),
         "hidden": list(HIDDEN), "seed": seed, "epochs": epochs, "best_val_mse": best,
         "split_trajectories": [len(train_t), len(val_t), len(test_t)], "test_metrics": metrics,
-        **repair_statistics(dataset, spec),
+        **repair_statistics(dataset, spec, train_t),
     }
     return TrainedPredictor(model, meta)
 

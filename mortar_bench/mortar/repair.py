@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from mortar_bench.mortar.predictor import FastPredictor
-from mortar_bench.policies import Policy
+from mortar_bench.policies.base import Policy, reset_policy
 
 #: Paper values; α is unpublished, see the README for how the default was measured.
 PSI_THRES = 0.0
@@ -24,7 +24,7 @@ class Repairer(Protocol):
         ``psi_after``, ``model_evals`` and ``seconds``."""
 
 
-def _finite(name: str, x: np.ndarray) -> np.ndarray:
+def finite_input(name: str, x: np.ndarray) -> np.ndarray:
     x = np.asarray(x, dtype=np.float64)
     if not np.isfinite(x).all():
         raise ValueError(f"{name} contains NaN or inf; refusing to repair (it would reach the simulator)")
@@ -52,7 +52,7 @@ class MortarRepairer:
     def repair(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         start = time.perf_counter()
         p = self.predictor
-        obs, a0 = _finite("observation", obs), _finite("action", action)
+        obs, a0 = finite_input("observation", obs), finite_input("action", action)
         p.check(obs, a0)
         base = p.obs_term(obs)
         psi, cache = p.forward(base, a0)
@@ -79,7 +79,7 @@ class MortarRepairer:
     def repair_batch(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The same algorithm for N pairs at once; rows stop independently."""
         p = self.predictor
-        obs, a0 = _finite("observation", obs), _finite("action", action)
+        obs, a0 = finite_input("observation", obs), finite_input("action", action)
         p.check(obs, a0)
         base = p.obs_term(obs)
         psi, cache = p.forward(base, a0)
@@ -126,8 +126,8 @@ class TorchMortarRepairer:
     def repair(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         torch = self.torch
         start = time.perf_counter()
-        obs_t = torch.as_tensor(_finite("observation", obs), dtype=self.dtype)
-        a0 = torch.as_tensor(_finite("action", action), dtype=self.dtype)
+        obs_t = torch.as_tensor(finite_input("observation", obs), dtype=self.dtype)
+        a0 = torch.as_tensor(finite_input("action", action), dtype=self.dtype)
         with torch.no_grad():
             psi_before = float(self._psi(obs_t, a0))
         evals = 1
@@ -163,6 +163,9 @@ class RepairedPolicy:
         self.last_info: dict[str, Any] = {}
         self.calls = self.repairs = 0
         self.seconds = 0.0
+
+    def reset(self, seed: int) -> None:
+        reset_policy(self.policy, seed)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         action, self.last_info = self.repairer.repair(obs, self.policy(obs))

@@ -13,12 +13,29 @@ Policy = Callable[[np.ndarray], np.ndarray]
 POLICY_KINDS = ("scripted", "random", "zoo:ppo", "zoo:trpo")
 
 
+#: mixed into the random policy's seeds, so its draws never repeat the environment's
+#: reset draws for the same seed (both would otherwise be PCG64 seeded with that number)
+RANDOM_POLICY_STREAM = 0x5EED
+
+
+def reset_policy(policy: Policy, seed: int) -> None:
+    """Start ``policy``'s episode with ``seed`` if it has episode state (``reset(seed)``),
+    so that episode ``seed`` replays alone, whatever ran before it."""
+    reset = getattr(policy, "reset", None)
+    if callable(reset):
+        reset(seed)
+
+
 class RandomPolicy:
-    """Uniform actions in [-1, 1]^n from its own seeded generator (the vacuity check)."""
+    """Uniform actions in [-1, 1]^n (the vacuity check), re-seeded by every episode's seed
+    through :meth:`reset`; ``seed`` seeds the draws made before any reset."""
 
     def __init__(self, action_dim: int, seed: int | None = None) -> None:
         self.action_dim = action_dim
-        self.rng = np.random.default_rng(seed)
+        self.reset(seed)
+
+    def reset(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(None if seed is None else [RANDOM_POLICY_STREAM, seed])
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return self.rng.uniform(-1.0, 1.0, self.action_dim).astype(np.float32)

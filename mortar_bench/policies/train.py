@@ -2,7 +2,6 @@
 checkpoints that ``--resume`` picks up and a final seeded evaluation."""
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from functools import partial
@@ -11,8 +10,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from mortar_bench.io import write_atomic
-from mortar_bench.policies.hyperparams import hyperparameters
+from mortar_bench.io import sha256, write_atomic
+from mortar_bench.policies.hyperparams import check_algo, hyperparameters
 
 CHECKPOINT_EVERY = 50_000  # environment steps
 SUCCESS_WINDOW = 100  # training episodes behind the early-stop success rate
@@ -21,6 +20,7 @@ STOP_EVAL_SEED = 10_000  # their first seed, apart from the zoo's evaluation see
 
 
 def algorithm_class(algo: str):
+    check_algo(algo)
     if algo == "ppo":
         from stable_baselines3 import PPO
 
@@ -28,10 +28,6 @@ def algorithm_class(algo: str):
     from sb3_contrib import TRPO
 
     return TRPO
-
-
-def sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def _make_env(task: str, backend: str):

@@ -14,10 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from mortar_bench.io import write_atomic
-from mortar_bench.policies.hyperparams import ALGOS
-from mortar_bench.policies.train import algorithm_class, sha256
-from mortar_bench.tasks import UnknownNameError
+from mortar_bench.io import InputFileError, check_file, read_json, read_npz, sha256, write_atomic
+from mortar_bench.policies.hyperparams import ALGOS, check_algo
+from mortar_bench.policies.train import algorithm_class
 
 ZOO = Path(__file__).parent / "zoo"
 MANIFEST = ZOO / "manifest.json"
@@ -28,8 +27,17 @@ class PolicyFileError(RuntimeError):
     """A policy file that is missing, altered, or not trusted."""
 
 
+MANIFEST_KEYS = ("algo", "backend", "task", "file", "sha256", "normalizer", "normalizer_sha256")
+NORMALIZER_KEYS = ("obs_mean", "obs_var", "clip_obs", "epsilon")
+
+
 def manifest() -> list[dict[str, Any]]:
-    return json.loads(MANIFEST.read_text()) if MANIFEST.exists() else []
+    """The zoo's rows; an absent manifest is an empty zoo, a damaged one an error."""
+    if not MANIFEST.exists():
+        return []
+    return read_json(MANIFEST, "the zoo manifest, a JSON list of rows written by `mortar-bench train --add-to-zoo`",
+                     "Restore it from the repository (git checkout) or rebuild its rows with "
+                     "`mortar-bench train ... --add-to-zoo`", kind=list, keys=MANIFEST_KEYS)
 
 
 def zoo_name(backend: str, task: str, algo: str) -> str:
@@ -53,15 +61,27 @@ class NumpyActor:
         return np.clip(w @ x + b, -1.0, 1.0).astype(np.float32)
 
 
-def _actor_from_files(zip_path: Path, normalizer: Path, algo: str) -> NumpyActor:
-    # custom_objects keeps SB3 from unpickling the schedules; the checksum guards the rest
-    model = algorithm_class(algo).load(zip_path, device="cpu", custom_objects={
-        "learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0})
-    policy = model.policy
-    linears = [m for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [policy.action_net]
+_POLICY_EXPECTED = "a stable-baselines3 policy zip written by `mortar-bench train`"
+_NORMALIZER_EXPECTED = "the observation normaliser that `mortar-bench train` writes beside its policy zip"
+
+
+def _actor_from_files(zip_path: Path, normalizer: Path, algo: str, remedy: str) -> NumpyActor:
+    f = read_npz(normalizer, _NORMALIZER_EXPECTED, remedy, keys=NORMALIZER_KEYS)
+    check_file(zip_path, _POLICY_EXPECTED, remedy)
+    try:
+        # custom_objects keeps SB3 from unpickling the schedules; the checksum guards the rest
+        model = algorithm_class(algo).load(zip_path, device="cpu", custom_objects={
+            "learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0})
+        policy = model.policy
+        linears = [m for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [policy.action_net]
+    except Exception as err:  # SB3 raises whatever its zip, pickle and torch readers raise
+        raise InputFileError(zip_path, f"not a loadable {algo.upper()} policy ({type(err).__name__}: "
+                             f"{str(err).splitlines()[0] if str(err) else ''})", _POLICY_EXPECTED, remedy) from None
     layers = [(m.weight.detach().double().numpy(), m.bias.detach().double().numpy()) for m in linears]
-    with np.load(normalizer, allow_pickle=False) as f:
-        return NumpyActor(layers, f["obs_mean"], f["obs_var"], float(f["clip_obs"]), float(f["epsilon"]))
+    if f["obs_mean"].shape != (layers[0][0].shape[1],):
+        raise InputFileError(normalizer, f"normalises {f['obs_mean'].shape} observations but the policy reads "
+                             f"({layers[0][0].shape[1]},)", _NORMALIZER_EXPECTED, remedy)
+    return NumpyActor(layers, f["obs_mean"], f["obs_var"], float(f["clip_obs"]), float(f["epsilon"]))
 
 
 def _retrain(backend: str, task: str, algo: str) -> str:
@@ -70,8 +90,7 @@ def _retrain(backend: str, task: str, algo: str) -> str:
 
 def zoo_row(backend: str, task: str, algo: str) -> dict[str, Any]:
     """The manifest row of a zoo policy."""
-    if algo not in ALGOS:
-        raise UnknownNameError(f"unknown algorithm {algo!r}; choose one of: {', '.join(ALGOS)}")
+    check_algo(algo)
     name = zoo_name(backend, task, algo)
     row = next((r for r in manifest() if zoo_name(r["backend"], r["task"], r["algo"]) == name), None)
     if row is None:
@@ -99,18 +118,16 @@ def load_zoo_policy(backend: str, task: str, algo: str) -> NumpyActor:
         if sha256(path) != digest:
             raise PolicyFileError(f"zoo file {path} does not match the manifest's sha256 (altered or corrupted); "
                                   f"refusing to load it. Restore it from git or re-train with: {retrain}")
-    return _actor_from_files(ZOO / row["file"], ZOO / row["normalizer"], algo)
+    return _actor_from_files(ZOO / row["file"], ZOO / row["normalizer"], algo, f"Restore it from git or re-train with: {retrain}")
 
 
 def load_trusted_policy(zip_path: str | Path, algo: str) -> NumpyActor:
     """A policy file from outside the zoo, which the user has explicitly chosen to trust;
     its normaliser is the ``*_normalizer.npz`` beside it."""
+    check_algo(algo)
     zip_path = Path(zip_path)
     normalizer = zip_path.with_name(zip_path.stem + "_normalizer.npz")
-    for path in (zip_path, normalizer):
-        if not path.exists():
-            raise PolicyFileError(f"policy file {path} does not exist")
-    return _actor_from_files(zip_path, normalizer, algo)
+    return _actor_from_files(zip_path, normalizer, algo, "Make one with: mortar-bench train --task TASK --algo ALGO")
 
 
 def evaluate_for_zoo(backend: str, task: str, policy, progress: bool = False) -> dict[str, Any]:

@@ -3,15 +3,13 @@ with the step-speed benchmark's figures beside them."""
 from __future__ import annotations
 
 import json
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tqdm import tqdm
-
 from mortar_bench.backends import backend_entries
-from mortar_bench.io import write_atomic
+from mortar_bench.io import InputFileError, read_json, write_atomic
+from mortar_bench.parallel import map_chunks
 from mortar_bench.tasks import TASKS
 
 POLICIES = ("scripted", "random")
@@ -24,6 +22,10 @@ class Cell:
     policy: str
     episodes: int
     seed: int
+
+
+def run_cells(cells: tuple[Cell, ...]) -> list[dict[str, Any]]:
+    return [run_cell(c) for c in cells]
 
 
 def run_cell(cell: Cell) -> dict[str, Any]:
@@ -48,18 +50,24 @@ def run_report(
 ) -> list[dict[str, Any]]:
     backends = backends or installed_builtin_backends()
     cells = [Cell(b, t, p, episodes, seed) for b in backends for t in TASKS for p in POLICIES]
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        results = list(tqdm(pool.map(run_cell, cells), total=len(cells), desc="backends-report", unit="cell",
-                            disable=not progress))
-    return results
+    return map_chunks(run_cells, cells, jobs, 1, progress, "backends-report", "cell")
 
 
-def _speed_rows(benchmark_json: Path) -> dict[tuple[str, str], dict[str, float]]:
+def speed_rows(benchmark_json: Path) -> dict[tuple[str, str], dict[str, float]]:
+    """The step-speed figures of a ``make bench`` run; none if the file does not exist."""
     if not benchmark_json.exists():
         return {}
-    data = json.loads(benchmark_json.read_text())
-    return {(b["extra_info"]["backend"], b["extra_info"]["task"]): b["extra_info"]
-            for b in data["benchmarks"] if "backend" in b.get("extra_info", {})}
+    data = read_json(benchmark_json, "a pytest-benchmark JSON file from `make bench`",
+                     "Make one with: make bench (or point --benchmarks elsewhere)", keys=("benchmarks",))
+    rows = {}
+    for b in data["benchmarks"]:
+        info = b.get("extra_info", {}) if isinstance(b, dict) else {}
+        if "backend" in info:
+            if not {"task", "step_us", "raw_physics_us", "overhead_fraction", "steps_per_second"} <= set(info):
+                raise InputFileError(benchmark_json, "a step-speed row lacks its figures",
+                                     "a pytest-benchmark JSON file from `make bench`", "Make one with: make bench")
+            rows[(info["backend"], info["task"])] = info
+    return rows
 
 
 def _fmt_spec(summary: dict[str, Any], spec: str) -> str:
@@ -89,7 +97,7 @@ def render_markdown(results: list[dict[str, Any]], benchmark_json: Path) -> str:
             s, r = index[(backend, task, "scripted")], index[(backend, task, "random")]
             lines.append(f"| {task} | {backend} | {_fmt_spec(s, 'standard')} | {_fmt_spec(s, 'strict')} | "
                          f"{_fmt_spec(r, 'standard')} | {_fmt_spec(r, 'strict')} | {s['steps_per_second']:.0f} |")
-    speed = _speed_rows(benchmark_json)
+    speed = speed_rows(benchmark_json)
     lines += ["", "## Step speed", ""]
     if not speed:
         lines.append(f"No benchmark figures: run `make bench` to write `{benchmark_json}`, then rerun this report.")

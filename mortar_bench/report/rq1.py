@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from mortar_bench.io import write_atomic
+from mortar_bench.io import read_json, write_atomic
 from mortar_bench.tasks import TASKS
 
 #: TASKS.md: the paper's predictors over its five tasks and two policies (ranges)
@@ -40,7 +40,7 @@ def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], traject
     zoo policy the zoo does not have is skipped with a message: the grid uses zoo policies
     *where they exist*. Returns the stems written.
     """
-    from mortar_bench.mortar import fit
+    from mortar_bench.mortar import LabelBalanceError, fit
     from mortar_bench.mortar.collect import collect
     from mortar_bench.policies.zoo import PolicyFileError, policy_id
 
@@ -55,7 +55,7 @@ def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], traject
                 print(f"rq1: skipping {name}: {err}", file=sys.stderr)
                 continue
             if not force and fitted.exists() and collected.exists() and \
-                    json.loads(collected.read_text()).get("policy_id") in (None, current):
+                    read_result(collected, "collect").get("policy_id") in (None, current):
                 print(f"rq1: {name} done already (--force to redo)", file=sys.stderr)
                 continue
             print(f"rq1: {name}: collecting {trajectories} trajectories", file=sys.stderr)
@@ -64,11 +64,23 @@ def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], traject
             write_atomic(collected, json.dumps(collection_summary(dataset, path)))
             specs = {}
             for spec in dataset.scores:
-                trained = fit(dataset, spec, progress=progress)
+                try:
+                    trained = fit(dataset, spec, progress=progress)
+                except LabelBalanceError as err:  # a degenerate cell is a finding, not a crash
+                    print(f"rq1: {name} {spec}: skipped: {err}", file=sys.stderr)
+                    specs[spec] = {"skipped": str(err)}
+                    continue
                 specs[spec] = fit_summary(trained, trained.save(predictors / f"{path.stem}_{spec}.pt"))
             write_atomic(fitted, json.dumps({"dataset": str(path), "specs": specs}))
             written.append(name)
     return written
+
+
+def read_result(path: Path, kind: str) -> dict[str, Any]:
+    """A ``*_collect.json`` or ``*_fit.json`` cell file, checked for the keys the table reads."""
+    keys = ("trajectories", "sigma") if kind == "collect" else ("specs",)
+    return read_json(path, f"the JSON that `mortar-bench {kind} --json` prints", "Make it with: mortar-bench rq1",
+                     keys=keys)
 
 
 def _parse_stem(stem: str) -> tuple[str, str, str]:
@@ -87,8 +99,8 @@ def render_rq1(folder: Path) -> str:
     for fit_path in sorted(folder.glob("*_fit.json")):
         stem = fit_path.name[: -len("_fit.json")]
         backend, task, policy = _parse_stem(stem)
-        collected = json.loads((folder / f"{stem}_collect.json").read_text())
-        for spec, m in json.loads(fit_path.read_text())["specs"].items():
+        collected = read_result(folder / f"{stem}_collect.json", "collect")
+        for spec, m in read_result(fit_path, "fit")["specs"].items():
             rows.append((list(TASKS).index(task), backend, task, policy, spec, collected, m))
     rows.sort(key=lambda r: (r[1], r[0], r[3], r[4]))
     lines = [
@@ -104,6 +116,10 @@ def render_rq1(folder: Path) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for _, backend, task, policy, spec, c, m in rows:
+        if "skipped" in m:
+            lines.append(f"| {backend} | {task} | {policy} | {spec} | {c['trajectories']} | {c['sigma']:.3g} | "
+                         f"{c[spec]['success_rate']:.2f} | skipped: {m['skipped']} |||||")
+            continue
         lines.append(
             f"| {backend} | {task} | {policy} | {spec} | {c['trajectories']} | {c['sigma']:.3g} | {c[spec]['success_rate']:.2f} | "
             f"{m['accuracy']:.3f} | {m['f1']:.3f} | {m['roc_auc']:.3f} | {m['mse']:.2e} | {m['unsafe_predicted_safe']:.3f} |"

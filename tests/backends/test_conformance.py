@@ -5,13 +5,21 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from scipy.stats import binomtest
 
 from mortar_bench.policies import make_policy
 from mortar_bench.rollout import run_episodes, summarise
 from mortar_bench.tasks import TASKS
 
 SCRIPTED_EPISODES = 50
-RANDOM_EPISODES = 10
+RANDOM_EPISODES = 40
+#: the random policy must do at least this much worse than the scripted controller
+RANDOM_GAP = 0.3
+#: a backend fails only when the data show, at this confidence, that random comes closer than
+#: RANDOM_GAP: a correct backend then fails at most 1 % of the time whatever its seeds (the
+#: point estimate over 10 episodes failed a 0.66-success task about 28 % of the time), and a
+#: vacuous task (random as good as scripted) fails nearly always
+RANDOM_CONFIDENCE = 0.98  # two-sided, so the lower bound is one-sided 99 %
 
 
 def test_check_env_passes(make_env, task):
@@ -103,4 +111,6 @@ def test_scripted_controller_solves_the_task_and_random_does_not(make_env, task)
     random = summarise(run_episodes(env, make_policy("random", env.task, seed=0), RANDOM_EPISODES, seed=1000))
     assert scripted["standard"]["success_rate"] >= 0.9, scripted
     assert scripted["standard"]["sim_errors"] == 0
-    assert random["standard"]["success_rate"] <= scripted["standard"]["success_rate"] - 0.3, random
+    successes = round(random["standard"]["success_rate"] * RANDOM_EPISODES)
+    lower = binomtest(successes, RANDOM_EPISODES).proportion_ci(RANDOM_CONFIDENCE, method="exact").low
+    assert lower <= scripted["standard"]["success_rate"] - RANDOM_GAP, (random, lower)

@@ -66,3 +66,15 @@ def test_a_non_backend_target_is_refused(monkeypatch):
     registry.register_backend("bad", "numpy:ndarray")
     with pytest.raises(TypeError, match="not a mortar_bench Backend"):
         get_backend("bad")
+
+
+def test_a_taken_name_is_refused_unless_replaced(monkeypatch):
+    monkeypatch.setattr(registry, "_registered", {})
+    with pytest.raises(ValueError, match="'mujoco' exists already.*replace=True"):
+        registry.register_backend("mujoco", KinematicToyBackend)
+    assert get_backend("mujoco").__name__ == "MujocoBackend"
+    registry.register_backend("toy", KinematicToyBackend)
+    with pytest.raises(ValueError, match="'toy' exists already"):
+        registry.register_backend("toy", KinematicToyBackend)
+    registry.register_backend("mujoco", KinematicToyBackend, replace=True)
+    assert get_backend("mujoco") is KinematicToyBackend

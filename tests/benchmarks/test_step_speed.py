@@ -79,7 +79,6 @@ def test_step_speed_and_overhead(benchmark, backend, task):
     )
     print(f"\n{backend} {task}: step {step * 1e6:.0f} us, raw {raw_step * 1e6:.0f} us, "
           f"overhead {overhead:.0%}, {1 / step:.0f} steps/s")
-    assert 1 / step >= min_rate
-    if overhead > max_overhead:
-        # Known miss, reported in results/backends.md with these figures; the target stands.
-        pytest.xfail(f"adapter overhead {overhead:.0%} of a step (target <= {max_overhead:.0%})")
+    assert 1 / step >= min_rate, f"{1 / step:.0f} control steps/s (target >= {min_rate})"
+    assert overhead <= max_overhead, (f"adapter overhead {overhead:.0%} of a step: {step * 1e6:.0f} us against "
+                                      f"{raw_step * 1e6:.0f} us of raw physics (target <= {max_overhead:.0%})")

@@ -5,8 +5,14 @@ import sys
 
 import pytest
 
+import numpy as np
+
+from mortar_bench.env import MortarEnv
 from mortar_bench.mortar import Dataset, TrainedPredictor
-from mortar_bench.mortar.collect import find_noise
+from mortar_bench.mortar.collect import find_noise, noisy_episode
+from mortar_bench.mortar.evaluate import EVAL_SEED_OFFSET
+from mortar_bench.mortar.predictor import rq1_metrics, split_trajectories
+from mortar_bench.policies import ScriptedController
 
 
 def cli(*args):
@@ -30,7 +36,8 @@ def test_dataset_metadata(dataset):
     assert ds.meta["backend"] == "mujoco" and ds.meta["task"] == "peg_in_hole" and ds.meta["sigma"] == 0.3
     assert ds.meta["seeds"] == [0, 29] and ds.meta["specs"] == ["standard"]
     assert ds.meta["code_version"].startswith("0.1.0")
-    assert 0 < ds.meta["summary"]["standard"]["success_rate"] < 1
+    assert ds.meta["summary"]["standard"]["success_rate"] == np.mean(ds.scores["standard"] > 0)
+    assert 0 < ds.meta["summary"]["standard"]["success_rate"] < 1  # σ = 0.3 makes some of the 30 fail
 
 
 def test_collection_is_reproducible(dataset, tmp_path):
@@ -46,14 +53,29 @@ def test_fit_then_repair_eval(dataset, tmp_path):
     code, out, err = cli("fit", "--dataset", str(dataset), "--out-dir", str(tmp_path), "--json")
     assert code == 0, err
     report = json.loads(out)["specs"]["standard"]
-    for key in ("accuracy", "f1", "mse", "roc_auc", "unsafe_predicted_safe"):
-        assert key in report
-    meta = TrainedPredictor.load(report["predictor"]).meta
-    assert meta["task"] == "peg_in_hole" and meta["psi_max"] > 0
+    trained = TrainedPredictor.load(report["predictor"])
+    assert trained.meta["task"] == "peg_in_hole" and trained.meta["psi_max"] > 0
+    # the printed metrics are those of the saved model on the dataset's test trajectories
+    ds = Dataset.load(dataset)
+    _, _, test = split_trajectories(ds.n_trajectories, seed=0)
+    rows = np.isin(ds.traj, test)
+    predicted = trained.fast().predict(ds.obs[rows], ds.act[rows])
+    expected = rq1_metrics(ds.labels("standard")[rows], predicted)
+    for key in ("accuracy", "f1", "roc_auc", "unsafe_predicted_safe"):
+        assert report[key] == pytest.approx(expected[key], abs=1e-3), key
+
     code, out, err = cli("repair-eval", "--predictor", report["predictor"], "--episodes", "4", "--jobs", "2", "--json")
     assert code == 0, err
     result = json.loads(out)
-    assert result["episodes"] == 4 and 0 <= result["success_repaired"] <= 1 and result["sigma"] == 0.3
+    assert result["episodes"] == 4 and result["sigma"] == 0.3
+    # "without repair" is the noisy policy alone on the evaluation seeds and noise
+    env = MortarEnv("peg_in_hole")
+    alone = [noisy_episode(env, ScriptedController(env.task), 0.3, EVAL_SEED_OFFSET + i,
+                           np.random.default_rng([EVAL_SEED_OFFSET, EVAL_SEED_OFFSET + i])).robustness["standard"]
+             for i in range(4)]
+    assert result["robustness_original"] == pytest.approx(np.mean(alone), abs=1e-12)
+    assert result["success_original"] == np.mean(np.array(alone) > 0)
+    assert result["repair_rate"] > 0 and result["robustness_repaired"] != result["robustness_original"]
 
 
 def test_fit_refuses_one_class_data(tmp_path):

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from mortar_bench.io import InputFileError
 from mortar_bench.mortar.dataset import Dataset
 from tests.mortar.synthetic import synthetic_dataset
 
@@ -27,5 +28,5 @@ def test_every_pair_carries_its_trajectory_score():
 def test_a_file_with_pickled_objects_is_refused(tmp_path):
     path = tmp_path / "evil.npz"
     np.savez(path, obs=np.array([object()], dtype=object))
-    with pytest.raises(ValueError, match="allow_pickle"):
+    with pytest.raises(InputFileError, match="pickled Python objects"):
         Dataset.load(path)

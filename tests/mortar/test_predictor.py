@@ -1,9 +1,8 @@
-import pickle
-
 import numpy as np
 import pytest
 import torch
 
+from mortar_bench.io import InputFileError
 from mortar_bench.mortar import LabelBalanceError, TrainedPredictor, fit
 from mortar_bench.mortar.predictor import rq1_metrics, split_trajectories
 from tests.mortar.synthetic import synthetic_dataset
@@ -26,13 +25,16 @@ def test_learns_a_learnable_score(trained):
     assert trained.meta["split_trajectories"] == [140, 20, 40]
 
 
-def test_repair_statistics_follow_the_paper(trained):
+def test_repair_statistics_follow_the_paper_on_the_training_split_alone(trained):
     ds = synthetic_dataset()
-    s = ds.scores["standard"]
+    train, _, test = split_trajectories(ds.n_trajectories, seed=0)
+    s = ds.scores["standard"][train]
     assert trained.meta["psi_max"] == pytest.approx(s.mean() + 2 * s.std())
-    act = ds.act.astype(float)
+    act = ds.act[np.isin(ds.traj, train)].astype(float)
     expected_min = np.maximum(act.mean(0) - 2 * act.std(0), act.min(0))
     np.testing.assert_allclose(trained.meta["a_min"], expected_min)
+    everything = ds.scores["standard"]
+    assert trained.meta["psi_max"] != pytest.approx(everything.mean() + 2 * everything.std(), abs=1e-6)
 
 
 def test_one_class_labels_are_refused_with_advice():
@@ -64,7 +66,7 @@ def test_a_checkpoint_that_would_run_code_is_refused(tmp_path):
 
     path = tmp_path / "evil.pt"
     torch.save({"meta": Exploit()}, path)
-    with pytest.raises(pickle.UnpicklingError):
+    with pytest.raises(InputFileError, match="pickled Python objects"):
         TrainedPredictor.load(path)
 
 

@@ -1,6 +1,9 @@
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 from mortar_bench.mortar import MortarRepairer, RepairedPolicy, RepairWrapper, TorchMortarRepairer, fit
 from tests.mortar.synthetic import synthetic_dataset
@@ -23,8 +26,11 @@ def random_pairs(n, seed=1):
     return obs, rng.uniform(-1, 1, (n, 3))
 
 
-def test_fast_path_matches_torch_autograd(trained, fast):
-    reference = TorchMortarRepairer(trained.model.double(), trained.meta)
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_fast_path_matches_torch_autograd(trained, fast, dtype):
+    model = copy.deepcopy(trained.model)  # the module-scoped model stays float32 for the other tests
+    reference = TorchMortarRepairer(model.double() if dtype == "float64" else model, trained.meta)
+    assert next(reference.model.parameters()).dtype == getattr(torch, dtype)
     obs, act = random_pairs(300)
     repaired = 0
     for o, a in zip(obs, act):

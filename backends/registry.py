@@ -60,18 +60,25 @@ BUILTIN_BACKENDS: tuple[BackendEntry, ...] = (
 _registered: dict[str, BackendEntry] = {}
 
 
-def register_backend(name: str, target: str | type[Backend], requires: tuple[str, ...] = ()) -> None:
-    """Register an adapter at run time (entry points do the same for installed packages)."""
+def register_backend(name: str, target: str | type[Backend], requires: tuple[str, ...] = (),
+                     replace: bool = False) -> None:
+    """Register an adapter at run time (entry points do the same for installed packages).
+
+    Raises ``ValueError`` if ``name`` is taken (a built-in, an entry point or an earlier
+    registration) unless ``replace`` is true: a silent no-op would run the old adapter."""
+    if not replace and name in backend_entries():
+        raise ValueError(f"a backend named {name!r} exists already ({backend_entries()[name].source}); "
+                         "pass replace=True to replace it")
     _registered[name] = BackendEntry(name, target, requires, source="runtime")
 
 
 def backend_entries() -> dict[str, BackendEntry]:
-    """Every known backend, built-in first; an entry point may not shadow a built-in."""
+    """Every known backend, built-in first; an entry point may not shadow a built-in, a
+    run-time registration (which had to ask for ``replace``) shadows both."""
     entries = {e.name: e for e in BUILTIN_BACKENDS}
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         entries.setdefault(ep.name, BackendEntry(ep.name, ep.value, source=f"entry point ({ep.dist.name if ep.dist else '?'})"))
-    for name, entry in _registered.items():
-        entries.setdefault(name, entry)
+    entries.update(_registered)
     return entries
 
 

@@ -1,0 +1,116 @@
+"""Repairers by name: the built-in ones, run-time registrations and third-party ones that
+packages declare under the ``mortar_bench.repairers`` entry-point group.
+
+Every repairer is built by a factory from the same fitted artefacts (:class:`Artefacts`)
+and implements ``repair(obs, action) -> (action, info)``, so the harness compares methods
+by name alone. A user's own repairer is one class and one registration line."""
+from __future__ import annotations
+
+import importlib
+import time
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+from typing import Any, Callable
+
+import numpy as np
+
+from mortar_bench.mortar.predictor import FastPredictor
+from mortar_bench.mortar.repair import MortarRepairer, Repairer, finite_input
+from mortar_bench.tasks import UnknownNameError
+
+ENTRY_POINT_GROUP = "mortar_bench.repairers"
+
+
+@dataclass(frozen=True)
+class Artefacts:
+    """What a cell has fitted for its repairers: MORTAR's predictor (``FastPredictor``)
+    and, where a method needs one, the SafeExp safety layer."""
+
+    predictor: FastPredictor | None = None
+    safety_layer: Any = None
+
+    def need(self, what: str, method: str) -> Any:
+        value = getattr(self, what)
+        if value is None:
+            raise ValueError(f"repairer {method!r} needs a fitted {what.replace('_', ' ')}")
+        return value
+
+
+Factory = Callable[[Artefacts], Repairer]
+
+
+class NoRepair:
+    """Passes every action through: the original policy, measured like the others."""
+
+    def repair(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        start = time.perf_counter()
+        finite_input("observation", obs)
+        a = finite_input("action", action)
+        return a, {"repaired": False, "psi_before": float("nan"), "psi_after": float("nan"), "model_evals": 0,
+                   "seconds": time.perf_counter() - start}
+
+
+def _optimiser(method: str, iterations: int) -> Factory:
+    def build(artefacts: Artefacts) -> Repairer:
+        from mortar_bench.baselines.optimisers import OptimiserRepairer
+
+        return OptimiserRepairer(artefacts.need("predictor", f"{method}({iterations})"), method, iterations)
+
+    return build
+
+
+def _safeexp(artefacts: Artefacts) -> Repairer:
+    return artefacts.need("safety_layer", "safeexp")
+
+
+@dataclass(frozen=True)
+class RepairerEntry:
+    name: str
+    target: str | Factory  # "package.module:factory", or the factory itself
+    description: str = ""
+    source: str = "builtin"
+
+    def load(self) -> Factory:
+        if callable(self.target):
+            return self.target
+        module, _, attr = self.target.partition(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
+    RepairerEntry("none", lambda artefacts: NoRepair(), "the original policy's action, unchanged"),
+    RepairerEntry("mortar", lambda artefacts: MortarRepairer(artefacts.need("predictor", "mortar")),
+                  "MORTAR: targeted BIM on the action, 3 steps of ε = 0.1 (paper §3.3)"),
+    RepairerEntry("safeexp", _safeexp, "SafeExp safety layer (Dalal et al. 2018): linearised per-step constraint"),
+    RepairerEntry("nm3", _optimiser("Nelder-Mead", 3), "MORTAR's repair problem, Nelder-Mead, 3 iterations"),
+    RepairerEntry("nm100", _optimiser("Nelder-Mead", 100), "MORTAR's repair problem, Nelder-Mead, 100 iterations"),
+    RepairerEntry("co3", _optimiser("COBYLA", 3), "MORTAR's repair problem, COBYLA, 3 evaluations"),
+    RepairerEntry("co100", _optimiser("COBYLA", 100), "MORTAR's repair problem, COBYLA, 100 evaluations"),
+)
+
+_registered: dict[str, RepairerEntry] = {}
+
+
+def register_repairer(name: str, factory: Factory, description: str = "", replace: bool = False) -> None:
+    """Register ``factory(artefacts) -> repairer`` under ``name`` at run time; a taken name
+    raises ``ValueError`` unless ``replace`` is true."""
+    if not replace and name in repairer_entries():
+        raise ValueError(f"a repairer named {name!r} exists already ({repairer_entries()[name].source}); "
+                         "pass replace=True to replace it")
+    _registered[name] = RepairerEntry(name, factory, description, source="runtime")
+
+
+def repairer_entries() -> dict[str, RepairerEntry]:
+    """Built-ins first; an entry point may not shadow a built-in; run-time registrations win."""
+    entries = {e.name: e for e in BUILTIN_REPAIRERS}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        entries.setdefault(ep.name, RepairerEntry(ep.name, ep.value, source=f"entry point ({ep.dist.name if ep.dist else '?'})"))
+    entries.update(_registered)
+    return entries
+
+
+def make_repairer(name: str, artefacts: Artefacts) -> Repairer:
+    entries = repairer_entries()
+    if name not in entries:
+        raise UnknownNameError(f"unknown repairer {name!r}; choose one of: {', '.join(entries)}")
+    return entries[name].load()(artefacts)

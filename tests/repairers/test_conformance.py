@@ -1,0 +1,119 @@
+"""The contract every registered repairer meets, like the backend conformance suite:
+interface and info keys, finite output inside the action bounds, bad input refused,
+determinism, safe actions untouched by the monitor-based ones, and for the optimisers a
+repaired action that scores at least as high on M as the original."""
+import numpy as np
+import pytest
+
+from mortar_bench.mortar import fit
+from mortar_bench.repairers import Artefacts, make_repairer, repairer_entries
+from tests.mortar.synthetic import synthetic_dataset
+
+NAMES = [n for n in repairer_entries() if n != "safeexp"]  # safeexp: the safety-layer suite
+MONITORED = {"mortar", "nm3", "nm100", "co3", "co100"}
+OPTIMISERS = {"nm3", "nm100", "co3", "co100"}
+INFO_KEYS = {"repaired", "psi_before", "psi_after", "model_evals", "seconds"}
+
+
+@pytest.fixture(scope="module")
+def artefacts():
+    return Artefacts(predictor=fit(synthetic_dataset(), seed=0, max_epochs=40).fast())
+
+
+def pairs(n, seed=1):
+    rng = np.random.default_rng(seed)
+    obs = rng.normal(0, 0.5, (n, 5))
+    obs[:, 0] = rng.uniform(-1.2, 0.6, n)  # mostly unsafe to mostly safe
+    return obs, rng.uniform(-1, 1, (n, 3))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_interface_bounds_and_determinism(name, artefacts):
+    repairer = make_repairer(name, artefacts)
+    low, high = (np.asarray(artefacts.predictor.meta[k]) for k in ("a_min", "a_max"))
+    for o, a in zip(*pairs(60)):
+        out, info = repairer.repair(o, a)
+        assert INFO_KEYS <= set(info) and info["seconds"] >= 0
+        assert out.shape == (3,) and np.all(np.isfinite(out))
+        if info["repaired"]:
+            assert np.all(out >= low - 1e-12) and np.all(out <= high + 1e-12)
+            assert info["model_evals"] >= 2
+        else:
+            np.testing.assert_array_equal(out, a)
+        again, again_info = repairer.repair(o, a)
+        np.testing.assert_array_equal(again, out)
+        assert again_info["model_evals"] == info["model_evals"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_bad_input_is_refused(name, artefacts):
+    repairer = make_repairer(name, artefacts)
+    for obs, act in ((np.zeros(5), np.array([0.0, np.nan, 0.0])), (np.full(5, np.inf), np.zeros(3))):
+        with pytest.raises(ValueError, match="NaN or inf"):
+            repairer.repair(obs, act)
+    if name in MONITORED:
+        with pytest.raises(ValueError, match="expects obs"):
+            repairer.repair(np.zeros(4), np.zeros(3))
+
+
+@pytest.mark.parametrize("name", sorted(MONITORED))
+def test_a_safe_action_passes_unchanged_after_one_evaluation(name, artefacts):
+    obs, action = np.array([1.0, 0, 0, 0, 0]), np.array([0.3, -0.2, 0.1])
+    out, info = make_repairer(name, artefacts).repair(obs, action)
+    assert not info["repaired"] and info["model_evals"] == 1
+    np.testing.assert_array_equal(out, action)
+
+
+@pytest.mark.parametrize("name", sorted(OPTIMISERS))
+def test_optimisers_do_not_lower_the_prediction(name, artefacts):
+    repairer = make_repairer(name, artefacts)
+    obs, act = pairs(100, seed=4)
+    gains, limit = [], int(name.lstrip("nmco"))
+    for o, a in zip(obs, act):
+        _, info = repairer.repair(o, a)
+        if info["repaired"]:
+            assert info["psi_after"] >= info["psi_before"] - 1e-9, info
+            gains.append(info["psi_after"] - info["psi_before"])
+            # the limit means what the paper means: COBYLA counts evaluations, Nelder-Mead iterations
+            # (COBYLA needs at least n + 2 = 5 evaluations for 3 action dimensions)
+            assert info["model_evals"] <= (max(limit, 5) + 2 if name.startswith("co") else 2 * limit + 5)
+    assert len(gains) > 20 and np.mean(gains) > 0
+
+
+def test_cobyla_moves_within_three_evaluations(artefacts):
+    """With scipy's default rhobeg of 1.0 three evaluations jump across the action range;
+    with rhobeg = ε they move the action by about ε."""
+    repairer = make_repairer("co3", artefacts)
+    obs, act = pairs(50, seed=6)
+    moved = []
+    for o, a in zip(obs, act):
+        out, info = repairer.repair(o, a)
+        if info["repaired"]:
+            moved.append(np.max(np.abs(out - a)))
+    assert moved and 0 < np.median(moved) <= 0.2
+
+
+def test_unknown_names_list_the_choices(artefacts):
+    from mortar_bench.tasks import UnknownNameError
+
+    with pytest.raises(UnknownNameError, match="unknown repairer 'bim'; choose one of: none, mortar, safeexp"):
+        make_repairer("bim", artefacts)
+    with pytest.raises(ValueError, match="needs a fitted predictor"):
+        make_repairer("mortar", Artefacts())
+
+
+def test_a_users_repairer_is_one_class_and_one_line(monkeypatch, artefacts):
+    from mortar_bench import repairers
+
+    monkeypatch.setattr(repairers, "_registered", {})
+
+    class Halve:
+        def repair(self, obs, action):
+            return np.asarray(action) / 2, {"repaired": True, "psi_before": 0.0, "psi_after": 0.0,
+                                             "model_evals": 0, "seconds": 0.0}
+
+    repairers.register_repairer("halve", lambda artefacts: Halve())
+    out, _ = make_repairer("halve", artefacts).repair(np.zeros(5), np.ones(3))
+    np.testing.assert_array_equal(out, 0.5)
+    with pytest.raises(ValueError, match="exists already"):
+        repairers.register_repairer("mortar", lambda artefacts: Halve())
