@@ -1,2 +1,2 @@
-"""Other repairers compared with MORTAR (SafeExp, Nelder-Mead, COBYLA); filled in by the
-repair issues, kept here so the package layout matches the design."""
+"""Repairers compared with MORTAR: the SafeExp safety layer and derivative-free optimisers
+solving MORTAR's own repair problem (registered by name in :mod:`mortar_bench.repairers`)."""

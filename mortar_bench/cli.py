@@ -41,8 +41,12 @@ def _cmd_list(args: argparse.Namespace) -> int:
          "install": f"pip install 'mortar-bench[{e.extra}]'" if e.extra else None, "source": e.source}
         for e in backend_entries().values()
     ]
+    from mortar_bench.repairers import repairer_entries
+
+    repairers = [{"name": e.name, "description": e.description, "source": e.source}
+                 for e in repairer_entries().values()]
     if args.json:
-        print(json.dumps({"tasks": tasks, "backends": backends}, ensure_ascii=False))
+        print(json.dumps({"tasks": tasks, "backends": backends, "repairers": repairers}, ensure_ascii=False))
         return 0
     print("Tasks")
     for t in tasks:
@@ -53,6 +57,9 @@ def _cmd_list(args: argparse.Namespace) -> int:
     for b in backends:
         status = "installed" if b["installed"] else f"missing {', '.join(b['missing'])} ({b['install']})"
         print(f"  {b['name']:<13} {status}  [{b['source']}]")
+    print("Repairers")
+    for r in repairers:
+        print(f"  {r['name']:<13} {r['description']}  [{r['source']}]")
     return 0
 
 
@@ -146,6 +153,15 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _dataset_specs(dataset, choice: str) -> list[str]:
+    """``--spec``: one of the dataset's specs, or all of them."""
+    if choice == "all":
+        return list(dataset.scores)
+    if choice not in dataset.scores:
+        raise UsageError(f"dataset has no {choice!r} scores; choose one of: {', '.join(dataset.scores)}, all")
+    return [choice]
+
+
 def _cmd_fit(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -154,10 +170,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
     path = Path(args.dataset)
     dataset = Dataset.load(path)
-    specs = list(dataset.scores) if args.spec == "all" else [args.spec]
-    for spec in specs:
-        if spec not in dataset.scores:
-            raise UsageError(f"dataset has no {spec!r} scores; choose one of: {', '.join(dataset.scores)}, all")
+    specs = _dataset_specs(dataset, args.spec)
     reports = {}
     for spec in specs:
         try:
@@ -173,6 +186,31 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         for spec, r in reports.items():
             print(f"{spec:<9} {r['accuracy']:8.3f} {r['f1']:6.3f} {r['roc_auc']:6.3f} {r['mse']:9.2e} "
                   f"{r['unsafe_predicted_safe']:11.3f}  {r['predictor']}")
+    return 0
+
+
+def _cmd_fit_safeexp(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from mortar_bench.baselines.safeexp import fit_safety_layer
+    from mortar_bench.mortar import Dataset
+
+    path = Path(args.dataset)
+    dataset = Dataset.load(path)
+    specs = _dataset_specs(dataset, args.spec)
+    reports = {}
+    for spec in specs:
+        layer = fit_safety_layer(dataset, spec, seed=args.seed)
+        saved = layer.save(Path(args.out_dir) / f"{path.stem}_{spec}_safeexp.pt")
+        reports[spec] = {"safety_layer": str(saved), **{k: layer.meta[k] for k in (
+            "constraints", "test_r2_next_constraint", "test_r2_constraint_change", "test_transitions")}}
+    if args.json:
+        print(json.dumps({"dataset": str(path), "specs": reports}))
+    else:
+        print(f"{'spec':<9} {'constraints':>11} {'R² c(s′)':>9} {'R² Δc':>7}  safety layer")
+        for spec, r in reports.items():
+            print(f"{spec:<9} {r['constraints']:11d} {r['test_r2_next_constraint']:9.3f} "
+                  f"{r['test_r2_constraint_change']:7.3f}  {r['safety_layer']}")
     return 0
 
 
@@ -347,6 +385,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-dir", default=".cache/predictors", help="folder for the checkpoints (default: .cache/predictors)")
     _add_json(p)
     p.set_defaults(func=_cmd_fit)
+
+    p = sub.add_parser("fit-safeexp", help="fit the SafeExp safety layer on a dataset; report held-out R²")
+    p.add_argument("--dataset", required=True, help="a file written by `mortar-bench collect`")
+    p.add_argument("--spec", default="all", help="standard, strict or all (default: all the dataset has)")
+    p.add_argument("--seed", type=int, default=0, help="split and training seed (default: 0, as `fit`)")
+    p.add_argument("--out-dir", default=".cache/predictors", help="folder for the layers (default: .cache/predictors)")
+    _add_json(p)
+    p.set_defaults(func=_cmd_fit_safeexp)
 
     p = sub.add_parser("repair-eval", help="success of the noisy policy without and with MORTAR, on the same noise")
     p.add_argument("--predictor", required=True, help="a checkpoint written by `mortar-bench fit`")

@@ -85,6 +85,23 @@ def read_npz(path: str | os.PathLike, expected: str, remedy: str, keys: Iterable
     return arrays
 
 
+def read_torch(path: str | os.PathLike, expected: str, remedy: str) -> Any:
+    """A ``torch.save`` file of tensors and plain containers only (``weights_only=True``)."""
+    import pickle
+
+    import torch
+
+    path = check_file(path, expected, remedy)
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:
+        raise InputFileError(path, "it holds pickled Python objects beyond tensors, which are never loaded",
+                             expected, remedy) from None
+    except Exception as err:  # torch's zip and pickle readers raise many kinds on damaged bytes
+        detail = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise InputFileError(path, f"not a torch checkpoint ({detail})", expected, remedy) from None
+
+
 def read_toml(path: str | os.PathLike, expected: str, remedy: str) -> dict[str, Any]:
     path = check_file(path, expected, remedy)
     try:

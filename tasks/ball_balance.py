@@ -1,6 +1,8 @@
 """Ball balancing: keep a ball dropped onto a hand-held tray near the tray's centre."""
 from __future__ import annotations
 
+import numpy as np
+
 from mortar_bench.tasks.common import ROBOT_FEATURES, body_feature, difference_feature, pos, xy_distance
 from mortar_bench.tasks.spec import GeomSpec, ObjectSpec, Range, SimState, TaskSpec
 from mortar_bench.tasks.stl import Always, Predicate
@@ -46,6 +48,7 @@ TASK = TaskSpec(
     object_velocities={},
     features=ROBOT_FEATURES
     + (body_feature("ball"), difference_feature("tray_minus_ball", "tray", "ball"), body_feature("ball", "linvel")),
+    observed_signals=lambda f: {"d": float(np.hypot(*f("tray_minus_ball")[:2]))},
     fingers_open=lambda s: False,
     finger_rule_latches=False,
     signals=_signals,

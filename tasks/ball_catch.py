@@ -1,6 +1,8 @@
 """Ball catching: intercept a ball thrown toward the robot with a hand-held box."""
 from __future__ import annotations
 
+import numpy as np
+
 from mortar_bench.tasks.common import ROBOT_FEATURES, body_feature, difference_feature, distance, pos
 from mortar_bench.tasks.spec import GeomSpec, ObjectSpec, Range, SimState, TaskSpec
 from mortar_bench.tasks.stl import Eventually, Predicate
@@ -55,6 +57,7 @@ TASK = TaskSpec(
     object_velocities={"ball": (-1.0, 0.0, 0.0)},
     features=ROBOT_FEATURES
     + (body_feature("ball"), difference_feature("tool_minus_ball", "tool", "ball"), body_feature("ball", "linvel")),
+    observed_signals=lambda f: {"d": float(np.linalg.norm(f("tool_minus_ball")))},
     fingers_open=lambda s: False,
     finger_rule_latches=False,
     signals=_signals,

@@ -1,6 +1,8 @@
 """Cube stacking: carry the held cube over the target cube and release it on top."""
 from __future__ import annotations
 
+import numpy as np
+
 from mortar_bench.tasks.common import ROBOT_FEATURES, body_feature, difference_feature, distance, pos, xy_distance
 from mortar_bench.tasks.spec import GeomSpec, ObjectSpec, Range, SimState, TaskSpec
 from mortar_bench.tasks.stl import And, Eventually, Predicate
@@ -48,6 +50,7 @@ TASK = TaskSpec(
     features=ROBOT_FEATURES
     + (body_feature("cube"), body_feature("cube", "quat"),
        difference_feature("cube_minus_target", "cube", "target_cube")),
+    observed_signals=lambda f: {"d": float(np.hypot(*f("cube_minus_target")[:2])), "z": float(f("cube_minus_target")[2])},
     fingers_open=_fingers_open,
     finger_rule_latches=False,
     signals=_signals,

@@ -1,6 +1,8 @@
 """Peg in hole: bring the held peg's tip over the hole of a pillar and let it drop in."""
 from __future__ import annotations
 
+import numpy as np
+
 from mortar_bench.tasks.common import ROBOT_FEATURES, body_feature, difference_feature, distance, pos, xy_distance
 from mortar_bench.tasks.spec import GeomSpec, ObjectSpec, Range, SimState, TaskSpec
 from mortar_bench.tasks.stl import Always, Predicate
@@ -57,6 +59,7 @@ TASK = TaskSpec(
     object_velocities={},
     features=ROBOT_FEATURES
     + (body_feature("peg"), body_feature("peg", "quat"), difference_feature("peg_minus_hole", "peg", "pillar")),
+    observed_signals=lambda f: {"d": float(np.hypot(*f("peg_minus_hole")[:2]))},
     fingers_open=_fingers_open,
     finger_rule_latches=True,
     signals=_signals,

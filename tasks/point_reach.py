@@ -1,6 +1,8 @@
 """Point reaching: bring the fingertip centre to a randomly placed target sphere."""
 from __future__ import annotations
 
+import numpy as np
+
 from mortar_bench.tasks.common import ROBOT_FEATURES, body_feature, difference_feature, distance, pos
 from mortar_bench.tasks.spec import GeomSpec, ObjectSpec, Range, SimState, TaskSpec
 from mortar_bench.tasks.stl import Eventually, Predicate
@@ -30,6 +32,7 @@ TASK = TaskSpec(
     object_velocities={},
     features=ROBOT_FEATURES
     + (body_feature("target"), difference_feature("tcp_minus_target", "tcp", "target")),
+    observed_signals=lambda f: {"d": float(np.linalg.norm(f("tcp_minus_target")))},
     fingers_open=lambda s: False,
     finger_rule_latches=False,
     signals=_signals,

@@ -8,7 +8,7 @@ from typing import Callable, Literal, Mapping, Sequence
 
 import numpy as np
 
-from mortar_bench.tasks.stl import Formula, RunningRobustness
+from mortar_bench.tasks.stl import Formula, Predicate, RunningRobustness, instantaneous, predicates
 
 Shape = Literal["box", "sphere", "cylinder"]
 ObjectKind = Literal["free", "fixed", "marker"]
@@ -141,6 +141,9 @@ class TaskSpec:
     signals: Callable[[SimState], dict[str, float]]
     reward: Callable[[SimState], dict[str, float]]
     specs: Mapping[str, Formula]
+    #: the STL signals recomputed from the observation, through a getter of named features:
+    #: what a repairer, which sees only (obs, action), can know of the spec's predicates
+    observed_signals: Callable[[Callable[[str], np.ndarray]], dict[str, float]] | None = None
     notes: str = ""
     control_hz: int = CONTROL_HZ
     horizon: int = HORIZON
@@ -189,6 +192,23 @@ class TaskSpec:
         constraint, not finger squeeze, holds it; fully closed otherwise."""
         held = self.grasped
         return 2.0 * held.half_width() + 0.002 if held is not None else 0.0
+
+    def signals_from_obs(self, obs: np.ndarray) -> dict[str, float]:
+        """The STL signals as far as the (clipped, float32) observation shows them."""
+        if self.observed_signals is None:
+            raise NotImplementedError(f"task {self.name!r} does not declare its signals as a function of the observation")
+        return self.observed_signals(lambda name: np.asarray(obs, float)[self.feature_slice(name)])
+
+    def constraints(self, spec: str) -> tuple[Predicate, ...]:
+        """The per-step constraints a one-step safety layer enforces for ``spec``: each predicate
+        under its temporal operator. For a ◇ spec this reads the liveness property as a state
+        constraint, which is all a one-step layer can express."""
+        return predicates(self.specs[spec])
+
+    def constraint_values(self, spec: str, obs: np.ndarray) -> np.ndarray:
+        """c(s) = −(instantaneous margin) of each of :meth:`constraints`: safe where ≤ 0."""
+        signals = self.signals_from_obs(obs)
+        return np.array([-instantaneous(p, signals) for p in self.constraints(spec)])
 
     def running_monitors(self) -> list[RunningRobustness]:
         """Fresh monitors of every spec, in ``specs`` order, for :meth:`observe`."""

@@ -67,14 +67,23 @@ def describe(formula: Formula) -> str:
     return f"{symbol}{interval} ({describe(formula.child)})"
 
 
-def _instantaneous(formula: Formula, values: Mapping[str, float]) -> float:
+def instantaneous(formula: Formula, values: Mapping[str, float]) -> float:
     """Robustness at one sample of a formula without temporal operators."""
     if isinstance(formula, Predicate):
         x = values[formula.signal]
         return formula.threshold - x if formula.op == "<=" else x - formula.threshold
     if isinstance(formula, And):
-        return min(_instantaneous(formula.left, values), _instantaneous(formula.right, values))
+        return min(instantaneous(formula.left, values), instantaneous(formula.right, values))
     raise TypeError(f"{describe(formula)} is temporal; expected a predicate or a conjunction of predicates")
+
+
+def predicates(formula: Formula) -> tuple[Predicate, ...]:
+    """The predicates of a formula, left to right, under whatever operators hold them."""
+    if isinstance(formula, Predicate):
+        return (formula,)
+    if isinstance(formula, And):
+        return predicates(formula.left) + predicates(formula.right)
+    return predicates(formula.child)
 
 
 class RunningRobustness:
@@ -91,7 +100,7 @@ class RunningRobustness:
     def __init__(self, formula: Formula, hz: int = 60) -> None:
         if not isinstance(formula, (Eventually, Always)):
             raise TypeError(f"running robustness needs ◇ or □ at the top, got {describe(formula)}")
-        _instantaneous(formula.child, _Probe())  # reject nested temporal operators now
+        instantaneous(formula.child, _Probe())  # reject nested temporal operators now
         self.formula, self.child = formula, formula.child
         self.combine = max if isinstance(formula, Eventually) else min
         a, b = (0.0, math.inf) if formula.interval is None else formula.interval
@@ -104,7 +113,7 @@ class RunningRobustness:
     def update(self, values: Mapping[str, float]) -> float:
         """Take the next sample (step 0 first) and return the running robustness."""
         self.step += 1
-        rho = _instantaneous(self.child, values)
+        rho = instantaneous(self.child, values)
         if self.step <= self.first:
             self.value = rho
         elif self.step <= self.last:

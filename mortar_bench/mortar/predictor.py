@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from mortar_bench.io import InputFileError, check_file, write_atomic_bytes
+from mortar_bench.io import InputFileError, read_torch, write_atomic_bytes
 from mortar_bench.mortar.dataset import Dataset
 
 HIDDEN = (64, 64)
@@ -102,18 +102,7 @@ class TrainedPredictor:
     def load(cls, path: str | Path) -> "TrainedPredictor":
         """Tensors and strings only (``weights_only=True``); anything else is an
         :class:`InputFileError`."""
-        import pickle
-
-        torch = _torch()
-        path = check_file(path, _EXPECTED, _REMEDY)
-        try:
-            blob = torch.load(path, map_location="cpu", weights_only=True)
-        except pickle.UnpicklingError:
-            raise InputFileError(path, "it holds pickled Python objects beyond tensors, which are never loaded",
-                                 _EXPECTED, _REMEDY) from None
-        except (RuntimeError, EOFError, OSError, ValueError) as err:
-            raise InputFileError(path, f"not a torch checkpoint ({str(err).splitlines()[0]})", _EXPECTED,
-                                 _REMEDY) from None
+        blob = read_torch(path, _EXPECTED, _REMEDY)
         try:
             meta = json.loads(blob["meta"])
         except (TypeError, KeyError, json.JSONDecodeError):

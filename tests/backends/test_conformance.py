@@ -114,3 +114,19 @@ def test_scripted_controller_solves_the_task_and_random_does_not(make_env, task)
     successes = round(random["standard"]["success_rate"] * RANDOM_EPISODES)
     lower = binomtest(successes, RANDOM_EPISODES).proportion_ci(RANDOM_CONFIDENCE, method="exact").low
     assert lower <= scripted["standard"]["success_rate"] - RANDOM_GAP, (random, lower)
+
+
+def test_the_observation_shows_each_spec_constraint(make_env, task):
+    """SafeExp's c(s), computed from the observation alone, is the negated instantaneous margin
+    of each predicate on the step's STL signals (to the observation's float32 rounding)."""
+    from mortar_bench.tasks.stl import instantaneous
+
+    env = make_env(task)
+    spec = TASKS[task]
+    policy = make_policy("random", spec, seed=5)
+    obs, info = env.reset(seed=4)
+    for _ in range(40):
+        for name in spec.specs:
+            expected = [-instantaneous(p, info["stl_signals"]) for p in spec.constraints(name)]
+            np.testing.assert_allclose(spec.constraint_values(name, obs), expected, atol=2e-6)
+        obs, _, _, _, info = env.step(policy(obs))
