@@ -134,15 +134,22 @@ CASES = [(k, c) for k in KINDS for c in CORRUPTIONS
          and (k, c) != ("manifest", "missing")]  # no manifest is an empty zoo, not an error
 
 
-@pytest.mark.parametrize("kind, corruption", CASES, ids=[f"{k}-{c}" for k, c in CASES])
-def test_a_bad_input_file_is_one_clear_line_and_exit_2(kind, corruption, tmp_path, monkeypatch, capsys):
-    make, command, point = KINDS[kind]
+def _set_up(kind, tmp_path, monkeypatch):
+    """A valid file of ``kind`` in tmp_path/files, the code pointed at it, and an empty output folder."""
+    make, _, point = KINDS[kind]
     files, out = tmp_path / "files", tmp_path / "out"
     files.mkdir()
     out.mkdir()
     path = make(files)
     if point:
         point(monkeypatch, path)
+    return path, out
+
+
+@pytest.mark.parametrize("kind, corruption", CASES, ids=[f"{k}-{c}" for k, c in CASES])
+def test_a_bad_input_file_is_one_clear_line_and_exit_2(kind, corruption, tmp_path, monkeypatch, capsys):
+    command = KINDS[kind][1]
+    path, out = _set_up(kind, tmp_path, monkeypatch)
     CORRUPTIONS[corruption](path)
     assert main(command(path, out)) == 2
     captured = capsys.readouterr()
@@ -156,15 +163,10 @@ def test_a_bad_input_file_is_one_clear_line_and_exit_2(kind, corruption, tmp_pat
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_the_valid_file_is_accepted(kind, tmp_path, monkeypatch, capsys):
     """The cases above fail because of the corruption, not because of the set-up."""
-    make, command, point = KINDS[kind]
+    command = KINDS[kind][1]
     if kind in ("hyper-parameters", "benchmark result", "predictor"):
         pytest.skip("reading it starts a long job (training, a rollout grid, repair episodes)")
-    files, out = tmp_path / "files", tmp_path / "out"
-    files.mkdir()
-    out.mkdir()
-    path = make(files)
-    if point:
-        point(monkeypatch, path)
+    path, out = _set_up(kind, tmp_path, monkeypatch)
     args = command(path, out)
     if kind in ("policy zip", "normaliser"):
         args += ["--episodes", "1"]
