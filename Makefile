@@ -10,7 +10,7 @@ BIN    := $(VENV)/bin
 
 RQ1_TRAJECTORIES ?= 2000
 
-.PHONY: setup demo test bench report rq1 alpha clean
+.PHONY: setup demo test bench report rq1 alpha safeexp clean
 
 $(BIN)/mortar-bench: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mortar-bench needs Python 3.11 (set PYTHON=...)"; exit 2; }
@@ -28,7 +28,8 @@ test: setup
 	$(BIN)/python -m pytest
 
 # Speed figures for the README, each measured against its baseline in the same run:
-# env.step vs raw physics (step_speed.json) and MORTAR vs torch autograd (repair_speed.json).
+# env.step vs raw physics (step_speed.json), MORTAR vs torch autograd and every repairer side by side
+# (repair_speed.json; the table in repairers.md).
 # Both files are written even when a target is missed; the missed target fails the target.
 bench: setup
 	@mkdir -p results/benchmarks
@@ -36,7 +37,9 @@ bench: setup
 	    $(BIN)/python -m pytest tests/benchmarks/test_$$name.py --benchmark-only -s \
 	        --benchmark-json=results/benchmarks/$$name.json.tmp || status=1; \
 	    mv results/benchmarks/$$name.json.tmp results/benchmarks/$$name.json; \
-	done; exit $$status
+	done; \
+	$(BIN)/python -m mortar_bench.report.speed results/benchmarks/repair_speed.json results/benchmarks/repairers.md; \
+	exit $$status
 
 # Cross-backend table (results/backends.md, .json), with the speed figures of the last `make bench`.
 report: setup
@@ -58,6 +61,20 @@ alpha: setup
 	    $(BIN)/mortar-bench repair-eval --predictor .cache/predictors/mujoco_$${task}_scripted_standard.pt \
 	        --episodes 100 --alpha $$a --json > $$out.tmp && mv $$out.tmp $$out || exit 1; \
 	done; done
+
+# SafeExp's held-out R² per task on MuJoCo: 300 noisy trajectories of the scripted controller
+# (σ per task below, success 0.4–0.8), one safety layer per spec (results/safeexp/, table in safeexp.md).
+SAFEEXP_NOISE ?= point_reach:6.4 cube_stack:0.4 peg_in_hole:0.4 ball_balance:0.6 ball_catch:0.8
+safeexp: setup
+	@mkdir -p results/safeexp .cache/datasets
+	@for pair in $(SAFEEXP_NOISE); do task=$${pair%%:*}; sigma=$${pair##*:}; \
+	    data=.cache/datasets/safeexp_mujoco_$$task.npz; out=results/safeexp/mujoco_$$task.json; \
+	    [ -f $$data ] || $(BIN)/mortar-bench collect --backend mujoco --task $$task --trajectories 300 \
+	        --noise $$sigma --out $$data --json > /dev/null || exit 1; \
+	    $(BIN)/mortar-bench fit-safeexp --dataset $$data --out-dir .cache/safeexp --json > $$out.tmp \
+	        && mv $$out.tmp $$out || exit 1; \
+	done
+	$(BIN)/python -m mortar_bench.report.safeexp results/safeexp results/safeexp.md
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .benchmarks

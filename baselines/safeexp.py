@@ -41,6 +41,10 @@ def transitions(dataset: Dataset, spec: str) -> tuple[np.ndarray, np.ndarray, np
     return dataset.obs[idx], dataset.act[idx], c[idx], c[idx + 1], dataset.traj[idx]
 
 
+def _dot(x: list[float], y: list[float]) -> float:
+    return sum(xi * yi for xi, yi in zip(x, y))
+
+
 def _network(obs_dim: int, out_dim: int):
     import torch
 
@@ -64,11 +68,15 @@ class SafetyLayer:
         self.spec = self.meta["spec"]
         self.act_dim = int(self.meta["act_dim"])
         self.low, self.high = np.asarray(self.meta["action_low"], float), np.asarray(self.meta["action_high"], float)
+        # the input standardisation folded into the first layer: one matrix product fewer per step
+        (w0, b0), *rest = self.layers
+        self._folded = [(w0 / self.in_std, b0 - (w0 / self.in_std) @ self.in_mean), *rest]
+        self._bounds = list(zip(self.low.tolist(), self.high.tolist()))
 
     def g(self, obs: np.ndarray) -> np.ndarray:
         """(constraints, act_dim) sensitivities of the next constraint values to the action."""
-        x = (np.asarray(obs, float) - self.in_mean) / self.in_std
-        *hidden, (w, b) = self.layers
+        x = np.asarray(obs, float)
+        *hidden, (w, b) = self._folded
         for hw, hb in hidden:
             x = np.maximum(hw @ x + hb, 0.0)
         return (w @ x + b).reshape(-1, self.act_dim)
@@ -79,15 +87,19 @@ class SafetyLayer:
         if obs.shape != (self.task.obs_dim,) or a.shape != (self.act_dim,):
             raise ValueError(f"safety layer for {self.task.name} expects obs ({self.task.obs_dim},) and action "
                              f"({self.act_dim},), got obs {obs.shape} and action {a.shape}")
-        c, g = self.task.constraint_values(self.spec, obs), self.g(obs)
-        predicted = c + g @ a
-        lam = np.maximum(0.0, predicted / (np.sum(g * g, axis=1) + LAMBDA_EPS))
-        j = int(np.argmax(lam))
-        repaired = bool(lam[j] > 0)
-        out = np.clip(a - lam[j] * g[j], self.low, self.high) if repaired else a
-        after = c + g @ out
-        return out, {"repaired": repaired, "psi_before": float(-predicted.max()), "psi_after": float(-after.max()),
-                     "model_evals": 1, "seconds": time.perf_counter() - start}
+        # one or two constraints of three action components: plain floats beat numpy's per-call cost
+        c, g, act = self.task.constraint_values(self.spec, obs).tolist(), self.g(obs).tolist(), a.tolist()
+        predicted = [cj + _dot(gj, act) for cj, gj in zip(c, g)]
+        lam = [max(0.0, pj / (_dot(gj, gj) + LAMBDA_EPS)) for pj, gj in zip(predicted, g)]
+        j = max(range(len(lam)), key=lam.__getitem__)
+        if lam[j] <= 0:
+            psi = -max(predicted)
+            return a, {"repaired": False, "psi_before": psi, "psi_after": psi, "model_evals": 1,
+                       "seconds": time.perf_counter() - start}
+        out = [min(max(ai - lam[j] * gi, lo), hi) for ai, gi, (lo, hi) in zip(act, g[j], self._bounds)]
+        after = max(cj + _dot(gj, out) for cj, gj in zip(c, g))
+        return np.array(out), {"repaired": True, "psi_before": -max(predicted), "psi_after": -after,
+                               "model_evals": 1, "seconds": time.perf_counter() - start}
 
     def save(self, path: str | Path) -> Path:
         import torch

@@ -79,3 +79,51 @@ def test_batched_prediction_throughput(benchmark, trained):
     benchmark.extra_info["pairs_per_second"] = rate
     print(f"\nbatched prediction: {rate:,.0f} pairs/s")
     assert rate >= 1_000_000
+
+
+# --- every registered repairer on one pair, side by side (README's RQ3 timing table) ---------
+
+REPAIRERS = ("mortar", "safeexp", "nm3", "nm100", "co3", "co100")
+
+
+@pytest.fixture(scope="module")
+def artefacts(trained):
+    from mortar_bench.repairers import Artefacts
+    from tests.repairers.test_conformance import random_safety_layer
+
+    fitted = fit(synthetic_dataset(trajectories=100, length=20, obs_dim=TASKS["point_reach"].obs_dim), max_epochs=5)
+    return Artefacts(predictor=fitted.fast(), safety_layer=random_safety_layer())
+
+
+@pytest.fixture(scope="module")
+def repair_pair(artefacts):
+    """One pair that every repairer repairs, MORTAR with all 3 BIM steps."""
+    from mortar_bench.repairers import make_repairer
+
+    mortar, safeexp = (make_repairer(n, artefacts) for n in ("mortar", "safeexp"))
+    rng = np.random.default_rng(0)
+    dim = TASKS["point_reach"].obs_dim
+    for _ in range(100_000):
+        obs = rng.normal(0, 0.5, dim)
+        obs[0] = rng.uniform(-1.5, 1.0)
+        act = rng.uniform(-1, 1, 3)
+        if mortar.repair(obs, act)[1]["model_evals"] == 5 and safeexp.repair(obs, act)[1]["repaired"]:
+            return obs, act
+    raise AssertionError("no pair that both MORTAR and SafeExp repair")
+
+
+@pytest.mark.parametrize("name", REPAIRERS)
+def test_repaired_step_of_every_repairer(benchmark, name, artefacts, repair_pair):
+    from mortar_bench.repairers import make_repairer
+
+    repairer = make_repairer(name, artefacts)
+    _, info = repairer.repair(*repair_pair)
+    assert info["repaired"]
+    benchmark.group = "repairers"
+    benchmark(repairer.repair, *repair_pair)
+    median_us = benchmark.stats.stats.median * 1e6
+    benchmark.extra_info.update(repairer=name, median_us=median_us, model_evals=info["model_evals"])
+    print(f"\n{name}: {median_us:.1f} us, {info['model_evals']} model evaluations")
+    limit = {"mortar": 100, "safeexp": 30}.get(name)
+    if limit is not None:
+        assert median_us <= limit

@@ -5,24 +5,40 @@ repaired action that scores at least as high on M as the original."""
 import numpy as np
 import pytest
 
+from mortar_bench.baselines.safeexp import SafetyLayer
 from mortar_bench.mortar import fit
 from mortar_bench.repairers import Artefacts, make_repairer, repairer_entries
+from mortar_bench.tasks import TASKS
 from tests.mortar.synthetic import synthetic_dataset
 
-NAMES = [n for n in repairer_entries() if n != "safeexp"]  # safeexp: the safety-layer suite
+TASK = TASKS["point_reach"]  # the safety layer needs a task; the synthetic predictor takes its sizes
+OBS_DIM = TASK.obs_dim
+NAMES = list(repairer_entries())
 MONITORED = {"mortar", "nm3", "nm100", "co3", "co100"}
 OPTIMISERS = {"nm3", "nm100", "co3", "co100"}
 INFO_KEYS = {"repaired", "psi_before", "psi_after", "model_evals", "seconds"}
 
 
+def random_safety_layer(seed=0):
+    """An unfitted g(s) of the fitted one's shape: the contract does not depend on the fit
+    (the fit and the projection by hand are in tests/baselines/test_safeexp.py)."""
+    rng = np.random.default_rng(seed)
+    dims = (OBS_DIM, 64, 64, TASK.action_dim)
+    layers = [(rng.normal(0, 1 / np.sqrt(a), (b, a)), rng.normal(0, 0.1, b)) for a, b in zip(dims[:-1], dims[1:])]
+    meta = {"task": TASK.name, "spec": "standard", "act_dim": TASK.action_dim,
+            "action_low": [-1.0] * TASK.action_dim, "action_high": [1.0] * TASK.action_dim}
+    return SafetyLayer(layers, np.zeros(OBS_DIM), np.full(OBS_DIM, 0.5), meta)
+
+
 @pytest.fixture(scope="module")
 def artefacts():
-    return Artefacts(predictor=fit(synthetic_dataset(), seed=0, max_epochs=40).fast())
+    return Artefacts(predictor=fit(synthetic_dataset(obs_dim=OBS_DIM), seed=0, max_epochs=40).fast(),
+                     safety_layer=random_safety_layer())
 
 
 def pairs(n, seed=1):
     rng = np.random.default_rng(seed)
-    obs = rng.normal(0, 0.5, (n, 5))
+    obs = rng.normal(0, 0.5, (n, OBS_DIM))
     obs[:, 0] = rng.uniform(-1.2, 0.6, n)  # mostly unsafe to mostly safe
     return obs, rng.uniform(-1, 1, (n, 3))
 
@@ -30,14 +46,16 @@ def pairs(n, seed=1):
 @pytest.mark.parametrize("name", NAMES)
 def test_interface_bounds_and_determinism(name, artefacts):
     repairer = make_repairer(name, artefacts)
-    low, high = (np.asarray(artefacts.predictor.meta[k]) for k in ("a_min", "a_max"))
+    # the bounds a repairer promises: the predictor's action box, or the env's for SafeExp
+    low, high = ((artefacts.safety_layer.low, artefacts.safety_layer.high) if name == "safeexp" else
+                 (np.asarray(artefacts.predictor.meta[k]) for k in ("a_min", "a_max")))
     for o, a in zip(*pairs(60)):
         out, info = repairer.repair(o, a)
         assert INFO_KEYS <= set(info) and info["seconds"] >= 0
         assert out.shape == (3,) and np.all(np.isfinite(out))
         if info["repaired"]:
             assert np.all(out >= low - 1e-12) and np.all(out <= high + 1e-12)
-            assert info["model_evals"] >= 2
+            assert info["model_evals"] >= (2 if name in MONITORED else 1)
         else:
             np.testing.assert_array_equal(out, a)
         again, again_info = repairer.repair(o, a)
@@ -48,17 +66,19 @@ def test_interface_bounds_and_determinism(name, artefacts):
 @pytest.mark.parametrize("name", NAMES)
 def test_bad_input_is_refused(name, artefacts):
     repairer = make_repairer(name, artefacts)
-    for obs, act in ((np.zeros(5), np.array([0.0, np.nan, 0.0])), (np.full(5, np.inf), np.zeros(3))):
+    for obs, act in ((np.zeros(OBS_DIM), np.array([0.0, np.nan, 0.0])), (np.full(OBS_DIM, np.inf), np.zeros(3))):
         with pytest.raises(ValueError, match="NaN or inf"):
             repairer.repair(obs, act)
-    if name in MONITORED:
-        with pytest.raises(ValueError, match="expects obs"):
-            repairer.repair(np.zeros(4), np.zeros(3))
+    if name != "none":
+        for obs, act in ((np.zeros(OBS_DIM - 1), np.zeros(3)), (np.zeros(OBS_DIM), np.zeros(2))):
+            with pytest.raises(ValueError, match="expects obs"):
+                repairer.repair(obs, act)
 
 
 @pytest.mark.parametrize("name", sorted(MONITORED))
 def test_a_safe_action_passes_unchanged_after_one_evaluation(name, artefacts):
-    obs, action = np.array([1.0, 0, 0, 0, 0]), np.array([0.3, -0.2, 0.1])
+    obs, action = np.zeros(OBS_DIM), np.array([0.3, -0.2, 0.1])
+    obs[0] = 1.0
     out, info = make_repairer(name, artefacts).repair(obs, action)
     assert not info["repaired"] and info["model_evals"] == 1
     np.testing.assert_array_equal(out, action)
@@ -113,7 +133,7 @@ def test_a_users_repairer_is_one_class_and_one_line(monkeypatch, artefacts):
                                              "model_evals": 0, "seconds": 0.0}
 
     repairers.register_repairer("halve", lambda artefacts: Halve())
-    out, _ = make_repairer("halve", artefacts).repair(np.zeros(5), np.ones(3))
+    out, _ = make_repairer("halve", artefacts).repair(np.zeros(OBS_DIM), np.ones(3))
     np.testing.assert_array_equal(out, 0.5)
     with pytest.raises(ValueError, match="exists already"):
         repairers.register_repairer("mortar", lambda artefacts: Halve())
