@@ -1,5 +1,5 @@
 # Two entry points for a fresh machine with Python 3.11 (see README):
-#   make demo   set up .venv and run the main job on the default backend (MuJoCo)
+#   make demo   set up .venv and run the main job: Ori / SafeExp / MORTAR on PyBullet cube_stack
 #   make test   set up .venv and run the test suite
 PYTHON ?= python3.11
 # Extra pip options, e.g. PIP_INSTALL_ARGS="--extra-index-url https://download.pytorch.org/whl/cpu"
@@ -22,7 +22,7 @@ $(BIN)/mortar-bench: pyproject.toml
 setup: $(BIN)/mortar-bench
 
 demo: setup
-	$(BIN)/mortar-bench rollout --backend mujoco --task cube_stack --policy scripted --episodes 20
+	$(BIN)/mortar-bench run --backend pybullet --task cube_stack
 
 test: setup
 	$(BIN)/python -m pytest

@@ -45,5 +45,10 @@ class Backend(ABC):
     def read(self) -> SimState:
         """The quantities the task asks for: TCP, fingers and every task object."""
 
+    def push(self, name: str, delta_velocity) -> None:
+        """Add ``delta_velocity`` (m/s, world frame) to free object ``name``: an external
+        impulse, for the harness's ``push`` fault. Backends that cannot say so."""
+        raise NotImplementedError(f"backend {self.name!r} cannot push objects")
+
     def close(self) -> None:
         """Release simulator resources; the default has none to release."""

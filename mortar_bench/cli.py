@@ -1,14 +1,16 @@
-"""``mortar-bench``: list what is installed, run controllers on tasks."""
+"""``mortar-bench``: compare runtime repairers of robot controllers across simulators."""
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from typing import Sequence
 
 from mortar_bench import __version__
 from mortar_bench.backends import BackendNotInstalledError, backend_entries
+from mortar_bench.commands import harness as harness_commands
+from mortar_bench.commands.common import UsageError, add_jobs as _add_jobs, add_json as _add_json
+from mortar_bench.commands.common import positive_int as _positive_int
 from mortar_bench.io import InputFileError, check_file
 from mortar_bench.mortar.repair import ALPHA
 from mortar_bench.policies.zoo import PolicyFileError
@@ -18,10 +20,6 @@ from mortar_bench.tasks.stl import describe
 
 EXIT_USAGE = 2
 DEFAULT_BENCHMARKS = "results/benchmarks/step_speed.json"
-
-
-class UsageError(ValueError):
-    """Bad command-line input that argparse cannot see (a missing file, say)."""
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -316,27 +314,12 @@ def _cmd_zoo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
-
-
 def _add_target(p: argparse.ArgumentParser, policy: bool = True) -> None:
     """--backend, --task (and --policy): which controller runs on which task and simulator."""
     p.add_argument("--backend", default="mujoco", help="simulator backend (default: mujoco)")
     p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
     if policy:
         p.add_argument("--policy", default="scripted", help=f"one of: {', '.join(POLICY_KINDS)} (default: scripted)")
-
-
-def _add_jobs(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
-
-
-def _add_json(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -347,6 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("list", help="tasks with their STL specs, backends with their install status")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_list)
+
+    harness_commands.register(sub)
 
     p = sub.add_parser("rollout", help="run a controller for seeded episodes; print success and robustness")
     _add_target(p)

@@ -128,6 +128,12 @@ class MortarEnv(gym.Env):
             if body.pos[2] < FLOOR_TOLERANCE:
                 raise SimulationError(f"object {name!r} fell through the floor (z = {body.pos[2]:.3f} m)")
 
+    def push(self, name: str, delta_velocity) -> None:
+        """An external impulse on object ``name`` before the next step (see ``Backend.push``)."""
+        if self._state is None:
+            raise RuntimeError("call reset() before push()")
+        self.backend.push(name, delta_velocity)
+
     @property
     def sim_time(self) -> float:
         return 0.0 if self._state is None else self._state.time

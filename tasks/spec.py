@@ -180,6 +180,13 @@ class TaskSpec:
     def grasped(self) -> ObjectSpec | None:
         return next((o for o in self.objects if o.attachment == "grasp"), None)
 
+    @property
+    def pushable(self) -> ObjectSpec | None:
+        """The object an external push acts on: the held one, else the first loose free one
+        (the ball); None where the task has neither (point_reach)."""
+        loose = [o for o in self.objects if o.kind == "free" and o.attachment == "none"]
+        return self.grasped or (loose[0] if loose else None)
+
     def sample_initial(self, rng: np.random.Generator) -> InitialState:
         """Draw from the reset distribution (a fixed number of draws, so seeds reproduce)."""
         tcp = self.tcp_start.sample(rng)

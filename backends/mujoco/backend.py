@@ -140,6 +140,12 @@ class MujocoBackend(Backend):
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
 
+    def push(self, name: str, delta_velocity) -> None:
+        if name not in self._free_qvel:
+            raise ValueError(f"{name!r} is not a free object of {self.task.name}; free: {', '.join(self._free_qvel)}")
+        adr = self._free_qvel[name]
+        self.data.qvel[adr:adr + 3] += np.asarray(delta_velocity, float)
+
     def read(self) -> SimState:
         m, d = self.model, self.data
         vel = self._vel6

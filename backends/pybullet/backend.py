@@ -168,6 +168,15 @@ class PybulletBackend(Backend):
             pb.stepSimulation(physicsClientId=self.client)
         self._physics_steps += self.substeps
 
+    def push(self, name: str, delta_velocity) -> None:
+        free = [n for n, o in self.objects.items() if o.spec.kind == "free" and o.spec.attachment != "rigid"]
+        if name not in free:
+            raise ValueError(f"{name!r} is not a free object of {self.task.name}; free: {', '.join(free)}")
+        body = self.objects[name].body
+        linvel, angvel = pb.getBaseVelocity(body, physicsClientId=self.client)
+        pb.resetBaseVelocity(body, (np.asarray(linvel) + np.asarray(delta_velocity, float)).tolist(), angvel,
+                             physicsClientId=self.client)
+
     def read(self) -> SimState:
         c = self.client
         tcp, tcp_vel, _ = self._tcp_pose()

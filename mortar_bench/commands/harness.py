@@ -1,0 +1,119 @@
+"""``run`` and ``report``: the comparison of methods, and the report made from its files."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from itertools import product
+from pathlib import Path
+
+from mortar_bench.commands.common import UsageError, add_jobs, add_json, csv_list
+
+DEFAULT_CELLS = "results/cells"
+
+
+def cell_configs(args: argparse.Namespace) -> list:
+    """Every cell the arguments name, validated before any work starts."""
+    from mortar_bench.harness import CellConfig
+    from mortar_bench.tasks import get_task
+
+    configs = []
+    for backend, task_name, policy, fault in product(args.backends, args.tasks, args.policies, args.faults):
+        task = get_task(task_name)
+        specs = list(task.specs) if args.spec == "all" else [args.spec]
+        for spec, seed in product(specs, range(args.seed, args.seed + args.seeds)):
+            config = CellConfig(backend, task_name, policy, spec, seed, fault, tuple(args.methods), args.profile)
+            config.validate()
+            configs.append(config)
+    return configs
+
+
+def run_configs(configs: list, out: Path, jobs: int, fresh: bool, progress: bool) -> list[dict]:
+    """Run what is not finished yet, one cell after another (each cell uses the pool)."""
+    from mortar_bench.harness import Cache, run_cell
+    from mortar_bench.harness.results import finished, read_cell, write_cell
+
+    cache = Cache(fresh=fresh)
+    cells = []
+    for config in configs:
+        done = None if fresh else finished(out, config)
+        if done is None:
+            if progress:
+                print(f"cell {config.cell_id}", file=sys.stderr)
+            done = read_cell(write_cell(out, run_cell(config, cache, jobs, progress)))
+        cells.append(done)
+    return cells
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from mortar_bench.report.cells import comparison_table, pooled, timing_table
+
+    args.backends, args.tasks, args.policies, args.faults = [args.backend], [args.task], args.policy, [args.fault]
+    configs = cell_configs(args)
+    progress = sys.stderr.isatty()
+    cells = run_configs(configs, Path(args.out), args.jobs, args.fresh, progress)
+    failed = [c for c in cells if c["status"] != "done"]
+    groups = pooled(cells)
+    if args.json:
+        print(json.dumps({"cells": [c["cell_id"] for c in cells], "failed": {c["cell_id"]: c["reason"] for c in failed},
+                          "table": comparison_table(groups, args.methods) if groups else None}))
+        return 1 if failed else 0
+    if groups:
+        print(comparison_table(groups, args.methods))
+        print(timing_table(groups, args.methods))
+        print("Success rate [95 % Wilson interval]; best of a row in bold; \"vs Ori\": episodes gained (+) and "
+              "lost (−) against the original policy on the same seeds, exact McNemar p (* below 0.05).")
+    for c in failed:
+        print(f"cell {c['cell_id']} failed: {c['reason']}", file=sys.stderr)
+    print(f"cell files in {args.out}/ (mortar-bench report {args.out} writes the full report)")
+    return 1 if failed else 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from mortar_bench.report.harness import write_report
+
+    folder = Path(args.folder)
+    if not folder.is_dir() or not any(folder.glob("*.json")):
+        raise UsageError(f"no cell files in {folder}/; make them with `mortar-bench run` or `mortar-bench sweep`")
+    written = write_report(folder, Path(args.out))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def add_cell_arguments(p: argparse.ArgumentParser) -> None:
+    from mortar_bench.harness.cell import DEFAULT_METHODS
+    from mortar_bench.harness.faults import FAULTS
+    from mortar_bench.harness.profiles import PROFILES
+
+    p.add_argument("--spec", default="all", help="standard, strict or all (default: all the task has)")
+    p.add_argument("--methods", type=csv_list, default=list(DEFAULT_METHODS),
+                   help=f"comma-separated repairers, 'none' first (default: {','.join(DEFAULT_METHODS)}; "
+                        "see `mortar-bench list`)")
+    p.add_argument("--seeds", type=int, default=1, help="pipeline seeds per cell (default: 1)")
+    p.add_argument("--seed", type=int, default=0, help="first pipeline seed (default: 0)")
+    p.add_argument("--profile", default="quick", help=f"one of: {', '.join(PROFILES)} (default: quick)")
+    p.add_argument("--fresh", action="store_true", help="ignore cached datasets, models and finished cells")
+    p.add_argument("--out", default=DEFAULT_CELLS, help=f"folder for the cell files (default: {DEFAULT_CELLS})")
+    add_jobs(p)
+    add_json(p)
+    p.epilog = "faults: " + "; ".join(f"{f.name} ({f.description})" for f in FAULTS.values())
+
+
+def register(sub) -> None:
+    from mortar_bench.harness.faults import FAULTS
+
+    p = sub.add_parser("run", help="compare the original policy, SafeExp and MORTAR on one backend and task",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--backend", default="pybullet", help="simulator backend (default: pybullet)")
+    p.add_argument("--task", required=True, help="the task (see `mortar-bench list`)")
+    p.add_argument("--policy", type=csv_list, default=["zoo:ppo"],
+                   help="comma-separated: zoo:ppo, zoo:trpo, scripted (default: zoo:ppo)")
+    p.add_argument("--fault", default="none", help=f"one of: {', '.join(FAULTS)}, optionally NAME:key=value,... "
+                                                   "(default: none, the paper's RQ2)")
+    add_cell_arguments(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("report", help="results/REPORT.md and its plots from cell files")
+    p.add_argument("folder", nargs="?", default=DEFAULT_CELLS, help=f"folder of cell files (default: {DEFAULT_CELLS})")
+    p.add_argument("--out", default="results", help="folder for REPORT.md, cells.csv and plots/ (default: results)")
+    p.set_defaults(func=cmd_report)

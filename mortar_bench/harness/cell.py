@@ -1,0 +1,367 @@
+"""One cell of the comparison: backend × task × policy × spec × pipeline seed × fault,
+evaluated for a list of methods (repairer names).
+
+Pipeline: the policy's noise level (cached search) → its noisy dataset → the predictor
+and, when a method needs it, the SafeExp layer, all fitted on that dataset → evaluation
+episodes of the *original* policy under the fault, with every method on identical seeds →
+one result. Datasets, models and the original policy's episodes come from the content-keyed
+cache, so cells that share them (the two specs of a task, other methods) reuse them."""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mortar_bench.harness.cache import Cache, code_digest
+from mortar_bench.harness.faults import Fault
+from mortar_bench.harness.profiles import Profile, get_profile
+from mortar_bench.harness.stats import mcnemar, wilson
+from mortar_bench.parallel import map_chunks
+
+#: seeds: a pipeline seed's dataset, then evaluation, apart from each other and from the
+#: noise search's pilot seeds (1,000,000 + i); seed s uses [s·10⁷, s·10⁷ + 10⁶)
+SEED_STRIDE = 10_000_000
+EVAL_SEED_OFFSET = 2_000_000
+CHUNK = 10  # episodes per worker task
+NOISE_BAND = (0.4, 0.8)  # noisy success the dataset aims at (paper Table 3)
+#: quantiles of the per-step times kept in a result, for distribution plots
+TIME_QUANTILES = np.linspace(0.0, 1.0, 101)
+DEFAULT_METHODS = ("none", "safeexp", "mortar")
+
+
+class CellError(RuntimeError):
+    """The cell cannot be evaluated (a degenerate dataset, say); the reason is recorded."""
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    backend: str
+    task: str
+    policy: str  # zoo:ppo, zoo:trpo or scripted
+    spec: str
+    seed: int = 0  # pipeline seed: dataset trajectories, split, fits and evaluation seeds
+    fault: str = "none"
+    methods: tuple[str, ...] = DEFAULT_METHODS
+    profile: str = "quick"
+
+    @property
+    def cell_id(self) -> str:
+        fault = Fault.parse(self.fault).label().replace(":", "-").replace(",", "-").replace("=", "")
+        return f"{self.backend}_{self.task}_{self.policy.replace(':', '-')}_{self.spec}_{fault}_s{self.seed}_{self.profile}"
+
+    def validate(self) -> None:
+        """Fail on any bad name before a worker starts."""
+        from mortar_bench.backends import get_backend
+        from mortar_bench.policies.base import check_policy_kind
+        from mortar_bench.repairers import repairer_entries
+        from mortar_bench.tasks import UnknownNameError, get_task
+
+        task = get_task(self.task)
+        get_backend(self.backend)
+        check_policy_kind(self.policy)
+        if self.policy == "random":
+            raise UnknownNameError("policy 'random' has nothing to repair; choose one of: zoo:ppo, zoo:trpo, scripted")
+        if self.spec not in task.specs:
+            raise UnknownNameError(f"task {self.task!r} has no {self.spec!r} spec; choose one of: {', '.join(task.specs)}")
+        known = repairer_entries()
+        for method in self.methods:
+            if method not in known:
+                raise UnknownNameError(f"unknown method {method!r}; choose one of: {', '.join(known)}")
+        if "none" not in self.methods:
+            raise UnknownNameError("methods must include 'none': every method is compared with the original policy")
+        fault = Fault.parse(self.fault)
+        if fault.name == "push" and task.pushable is None:
+            raise UnknownNameError(f"the push fault needs a free object; task {self.task!r} has none")
+        get_profile(self.profile)
+
+
+# -- the pipeline's artefacts ---------------------------------------------------------------
+
+def _policy_fields(config: CellConfig) -> dict[str, Any]:
+    from mortar_bench.policies.zoo import policy_id
+
+    return {"backend": config.backend, "task": config.task, "policy": config.policy,
+            "policy_id": policy_id(config.backend, config.task, config.policy)}
+
+
+def noise_level(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress: bool) -> dict[str, Any]:
+    """σ whose noisy standard-spec success lies in the band (cached per policy and pilot size)."""
+    from mortar_bench.mortar.collect import NoiseSearchError, find_noise
+
+    def make() -> dict[str, Any]:
+        try:
+            sigma, curve = find_noise(config.backend, config.task, config.policy, NOISE_BAND, profile.pilot, jobs,
+                                      progress)
+        except NoiseSearchError as err:
+            return {"sigma": None, "error": str(err)}
+        return {"sigma": sigma, "search": curve}
+
+    found = cache.get_json("noise", {**_policy_fields(config), "pilot": profile.pilot, "band": NOISE_BAND}, make)
+    if found["sigma"] is None:
+        raise CellError(f"noise search: {found['error']}")
+    return found
+
+
+def dataset_for(config: CellConfig, profile: Profile, sigma: float, cache: Cache, jobs: int, progress: bool):
+    from mortar_bench.mortar.collect import collect
+    from mortar_bench.mortar.dataset import Dataset
+
+    start = config.seed * SEED_STRIDE
+    fields = {**_policy_fields(config), "sigma": sigma, "trajectories": profile.trajectories, "first_seed": start}
+    return cache.get("dataset", fields,
+                     lambda: collect(config.backend, config.task, config.policy, profile.trajectories, sigma, start,
+                                     jobs, progress),
+                     lambda d, p: d.save(p), Dataset.load, ".npz")
+
+
+def predictor_for(config: CellConfig, profile: Profile, dataset, dataset_path: Path, cache: Cache, progress: bool):
+    from mortar_bench.mortar.predictor import LabelBalanceError, TrainedPredictor, fit
+
+    def make():
+        try:
+            return fit(dataset, config.spec, seed=config.seed, max_epochs=profile.max_epochs, progress=progress)
+        except LabelBalanceError as err:
+            raise CellError(f"predictor: {err}") from None
+
+    return cache.get("predictor", {"dataset": dataset_path.name, "spec": config.spec, "seed": config.seed,
+                                   "max_epochs": profile.max_epochs},
+                     make, lambda t, p: t.save(p), TrainedPredictor.load, ".pt")
+
+
+def safety_layer_for(config: CellConfig, profile: Profile, dataset, dataset_path: Path, cache: Cache):
+    from mortar_bench.baselines.safeexp import SafetyLayer, fit_safety_layer
+
+    return cache.get("safety_layer", {"dataset": dataset_path.name, "spec": config.spec, "seed": config.seed,
+                                      "max_epochs": profile.max_epochs},
+                     lambda: fit_safety_layer(dataset, config.spec, seed=config.seed, max_epochs=profile.max_epochs),
+                     lambda s, p: s.save(p), SafetyLayer.load, ".pt")
+
+
+# -- evaluation episodes --------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Evaluation:
+    """Picklable job: episodes of one policy under one fault, for (method, seed) items."""
+
+    backend: str
+    task: str
+    policy: str
+    fault: Fault
+    predictor: str | None
+    safety_layer: str | None
+
+    def _repairer(self, method: str, loaded: dict[str, Any]):
+        from mortar_bench.baselines.safeexp import SafetyLayer
+        from mortar_bench.mortar.predictor import TrainedPredictor
+        from mortar_bench.repairers import Artefacts, make_repairer
+
+        if "artefacts" not in loaded:
+            loaded["artefacts"] = Artefacts(
+                predictor=TrainedPredictor.load(self.predictor).fast() if self.predictor else None,
+                safety_layer=SafetyLayer.load(self.safety_layer) if self.safety_layer else None)
+        return make_repairer(method, loaded["artefacts"])
+
+    def __call__(self, items: tuple[tuple[str, int], ...]) -> list[dict[str, Any]]:
+        from mortar_bench.env import MortarEnv
+        from mortar_bench.mortar.repair import RepairWrapper
+        from mortar_bench.policies import make_policy
+        from mortar_bench.policies.base import reset_policy
+
+        base = MortarEnv(self.task, backend=self.backend)
+        plant = self.fault.wrap(base, "plant")
+        policy = make_policy(self.policy, base.task, backend=self.backend)
+        loaded: dict[str, Any] = {}
+        rows = []
+        try:
+            for method, seed in items:
+                env = self.fault.wrap(RepairWrapper(plant, self._repairer(method, loaded)), "policy")
+                reset_policy(policy, seed)
+                obs, info = env.reset(seed=seed)
+                policy_s, repair_s, step_s, repairs = [], [], [], 0
+                while True:
+                    start = time.perf_counter()
+                    action = np.asarray(policy(obs), dtype=np.float64)
+                    stepped = time.perf_counter()
+                    obs, _, terminated, truncated, info = env.step(action)
+                    done = time.perf_counter()
+                    policy_s.append(stepped - start)
+                    repair_s.append(info["repair"]["seconds"])
+                    step_s.append(done - stepped - info["repair"]["seconds"])  # the env's step alone
+                    repairs += bool(info["repair"]["repaired"])
+                    if terminated or truncated:
+                        break
+                rows.append({"method": method, "seed": seed, "robustness": dict(info["robustness"]),
+                             "sim_error": info.get("sim_error"), "steps": len(policy_s), "repairs": repairs,
+                             "policy_seconds": np.asarray(policy_s, np.float32),
+                             "repair_seconds": np.asarray(repair_s, np.float32),
+                             "step_seconds": np.asarray(step_s, np.float32)})
+        finally:
+            base.close()
+        return rows
+
+
+def _evaluate(job: _Evaluation, items: list[tuple[str, int]], jobs: int, progress: bool, desc: str) -> list[dict]:
+    return map_chunks(job, items, jobs, CHUNK, progress, desc, "ep") if items else []
+
+
+def _time_stats(seconds: np.ndarray) -> dict[str, Any]:
+    us = seconds.astype(np.float64) * 1e6
+    return {"mean_us": float(us.mean()), "median_us": float(np.median(us)), "p99_us": float(np.quantile(us, 0.99)),
+            "quantiles_us": np.quantile(us, TIME_QUANTILES).round(3).tolist()}
+
+
+def _method_result(rows: list[dict], spec: str, baseline: np.ndarray | None) -> dict[str, Any]:
+    robustness = np.array([r["robustness"][spec] for r in rows])
+    success = robustness > 0
+    steps = sum(r["steps"] for r in rows)
+    out = {
+        "episodes": len(rows), "successes": int(success.sum()), "success_rate": float(success.mean()),
+        "success_ci95": list(wilson(int(success.sum()), len(rows))),
+        "robustness": robustness.tolist(),
+        "robustness_all_specs": {s: [r["robustness"][s] for r in rows] for s in rows[0]["robustness"]},
+        "sim_errors": int(sum(r["sim_error"] is not None for r in rows)),
+        "repair_rate": sum(r["repairs"] for r in rows) / steps,
+        "policy_time": _time_stats(np.concatenate([r["policy_seconds"] for r in rows])),
+        "repair_time": _time_stats(np.concatenate([r["repair_seconds"] for r in rows])),
+        "step_time": _time_stats(np.concatenate([r["step_seconds"] for r in rows])),
+    }
+    if baseline is not None:
+        out["vs_none"] = mcnemar(baseline, success)
+    return out
+
+
+# -- the cell -------------------------------------------------------------------------------
+
+@dataclass
+class CellResult:
+    config: CellConfig
+    status: str  # "done" or "failed"
+    reason: str | None = None
+    methods: dict[str, Any] = field(default_factory=dict)
+    pipeline: dict[str, Any] = field(default_factory=dict)
+    seconds: float = 0.0
+    fault: Fault | None = None  # with every parameter resolved (action-noise's σ from the dataset)
+
+    def to_json(self) -> dict[str, Any]:
+        from mortar_bench.mortar.collect import code_version
+
+        return {"format": "mortar-bench cell", "format_version": 1, "cell_id": self.config.cell_id,
+                "config": {**asdict(self.config), "methods": list(self.config.methods)},
+                "profile": get_profile(self.config.profile).as_dict(),
+                "fault": _fault_json(self.fault or Fault.parse(self.config.fault)),
+                "status": self.status, "reason": self.reason, "code_version": code_version(),
+                "code_digest": code_digest(), "machine": machine(), "seconds": self.seconds, "pipeline": self.pipeline,
+                "methods": self.methods}
+
+
+def machine() -> dict[str, Any]:
+    """What made a result, for the report's provenance line."""
+    import datetime
+    import os
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "system": platform.system(),
+            "date": datetime.date.today().isoformat()}
+
+
+def _fault_json(fault: Fault) -> dict[str, Any]:
+    return {"name": fault.name, "side": fault.kind.side, "params": dict(fault.params)}
+
+
+def eval_seeds(seed: int, episodes: int) -> list[int]:
+    return [EVAL_SEED_OFFSET + seed * SEED_STRIDE + i for i in range(episodes)]
+
+
+def run_cell(config: CellConfig, cache: Cache | None = None, jobs: int = 1, progress: bool = False) -> CellResult:
+    """Evaluate ``config``; a degenerate pipeline is a ``failed`` result with its reason,
+    not an exception, so a sweep goes on."""
+    config.validate()
+    cache = cache or Cache()
+    profile = get_profile(config.profile)
+    start = time.perf_counter()
+    try:
+        return _run(config, profile, cache, jobs, progress, start)
+    except CellError as err:
+        return CellResult(config, "failed", str(err), seconds=time.perf_counter() - start)
+
+
+def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress: bool, start: float) -> CellResult:
+    noise = noise_level(config, profile, cache, jobs, progress)
+    sigma = float(noise["sigma"])
+    dataset, dataset_path = dataset_for(config, profile, sigma, cache, jobs, progress)
+    needs_predictor = any(m not in ("none", "safeexp") for m in config.methods)
+    predictor = predictor_path = layer = layer_path = None
+    if needs_predictor:
+        predictor, predictor_path = predictor_for(config, profile, dataset, dataset_path, cache, progress)
+    if "safeexp" in config.methods:
+        layer, layer_path = safety_layer_for(config, profile, dataset, dataset_path, cache)
+    fault = Fault.parse(config.fault).with_defaults(sigma=sigma)
+    seeds = eval_seeds(config.seed, profile.episodes)
+    job = _Evaluation(config.backend, config.task, config.policy, fault,
+                      str(predictor_path) if predictor_path else None, str(layer_path) if layer_path else None)
+    original_job = _Evaluation(config.backend, config.task, config.policy, fault, None, None)
+    desc = f"{config.task}@{config.backend} {config.policy} {config.spec}"
+    # the original policy's episodes do not depend on the spec or the models: cached per fault
+    original = cache.get("episodes", {**_policy_fields(config), "fault": fault.label(), "seeds": [seeds[0], len(seeds)]},
+                         lambda: _evaluate(original_job, [("none", s) for s in seeds], jobs, progress, f"{desc} none"),
+                         _save_rows, _load_rows, ".npz")[0]
+    others = [m for m in config.methods if m != "none"]
+    rows = _evaluate(job, [(m, s) for m in others for s in seeds], jobs, progress, f"{desc} {'/'.join(others)}")
+    by_method = {"none": original, **{m: [r for r in rows if r["method"] == m] for m in others}}
+    baseline = np.array([r["robustness"][config.spec] > 0 for r in original])
+    methods = {m: _method_result(by_method[m], config.spec, None if m == "none" else baseline) for m in config.methods}
+    pipeline: dict[str, Any] = {
+        "sigma": sigma, "noise_search": noise.get("search", []), "dataset": dataset_path.name,
+        "dataset_trajectories": dataset.n_trajectories, "dataset_dropped_sim_errors": dataset.meta.get("dropped_sim_errors", 0),
+        "dataset_success_rate": float(np.mean(dataset.scores[config.spec] > 0)),
+        "policy_id": dataset.meta.get("policy_id"), "eval_seeds": [seeds[0], seeds[-1]],
+        "cache_made": list(cache.made),
+    }
+    if predictor is not None:
+        meta = predictor.meta
+        pipeline["predictor"] = {"file": predictor_path.name, "test_metrics": meta["test_metrics"],
+                                 "epochs": meta["epochs"], "psi_max": meta["psi_max"], "a_min": meta["a_min"],
+                                 "a_max": meta["a_max"]}
+    if layer is not None:
+        pipeline["safety_layer"] = {"file": layer_path.name, **{k: layer.meta[k] for k in (
+            "constraints", "test_r2_next_constraint", "test_r2_constraint_change")}}
+    return CellResult(config, "done", None, methods, pipeline, time.perf_counter() - start, fault)
+
+
+_TIMES = ("policy_seconds", "repair_seconds", "step_seconds")
+
+
+# the original policy's episodes in the cache: arrays in an npz, the rest as JSON inside
+def _save_rows(rows: list[dict], path: Path) -> None:
+    import io
+    import json
+
+    from mortar_bench.io import write_atomic_bytes
+
+    scalars = [{k: v for k, v in r.items() if not k.endswith("_seconds")} for r in rows]
+    arrays = {f"{k}_{i}": r[k] for i, r in enumerate(rows) for k in _TIMES}
+    buffer = io.BytesIO()
+    np.savez(buffer, rows=np.array(json.dumps(scalars)), **arrays)
+    write_atomic_bytes(path, buffer.getvalue())
+
+
+def _load_rows(path: Path) -> list[dict]:
+    import json
+
+    with np.load(path, allow_pickle=False) as data:
+        rows = json.loads(str(data["rows"]))
+        for i, r in enumerate(rows):
+            r.update({k: data[f"{k}_{i}"] for k in _TIMES})
+    return rows

@@ -1,0 +1,34 @@
+"""How big a cell is. ``quick`` is the README's main command (one backend × task on 2 cores
+in minutes, including collection and fitting); ``standard`` is the committed grid's size;
+``paper`` is the paper's data scale (5000 noisy trajectories per task and policy, §4.2)
+with 200 evaluation episodes, as the paper does not say how many it ran."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from mortar_bench.tasks import UnknownNameError
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    trajectories: int  # noisy trajectories in the dataset
+    pilot: int  # trajectories per probe of the noise search
+    episodes: int  # evaluation episodes per method
+    max_epochs: int  # of the predictor and the safety layer (early stopping decides before)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+PROFILES: dict[str, Profile] = {p.name: p for p in (
+    Profile("quick", trajectories=200, pilot=30, episodes=100, max_epochs=100),
+    Profile("standard", trajectories=600, pilot=100, episodes=100, max_epochs=200),
+    Profile("paper", trajectories=5000, pilot=100, episodes=200, max_epochs=200),
+)}
+
+
+def get_profile(name: str) -> Profile:
+    if name not in PROFILES:
+        raise UnknownNameError(f"unknown profile {name!r}; choose one of: {', '.join(PROFILES)}")
+    return PROFILES[name]

@@ -1,0 +1,78 @@
+"""Cell result files: one JSON per cell, written atomically; reading them back for resuming,
+the report and the CSV export."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Any, Iterable
+
+from mortar_bench.harness.cell import CellConfig, CellResult
+from mortar_bench.io import InputFileError, read_json, write_atomic
+
+FORMAT = "mortar-bench cell"
+DEFAULT_DIR = Path("results/cells")
+_EXPECTED = "a cell result written by `mortar-bench run` or `mortar-bench sweep`"
+_REMEDY = "Remake it with: mortar-bench run (or delete it and rerun the sweep)"
+
+
+def cell_path(folder: str | Path, config: CellConfig) -> Path:
+    return Path(folder) / f"{config.cell_id}.json"
+
+
+def write_cell(folder: str | Path, result: CellResult) -> Path:
+    return write_atomic(cell_path(folder, result.config), json.dumps(result.to_json(), indent=None) + "\n")
+
+
+def read_cell(path: str | Path) -> dict[str, Any]:
+    data = read_json(path, _EXPECTED, _REMEDY, keys=("format", "config", "status", "methods"))
+    if data["format"] != FORMAT:
+        raise InputFileError(path, f"a {data['format']!r} file, not a cell result", _EXPECTED, _REMEDY)
+    return data
+
+
+def finished(folder: str | Path, config: CellConfig) -> dict[str, Any] | None:
+    """The stored result of ``config`` if it is done and covers all its methods."""
+    path = cell_path(folder, config)
+    if not path.exists():
+        return None
+    data = read_cell(path)
+    if data["status"] != "done" or not set(config.methods) <= set(data["methods"]):
+        return None
+    return data
+
+
+def read_cells(folder: str | Path) -> list[dict[str, Any]]:
+    return [read_cell(p) for p in sorted(Path(folder).glob("*.json"))]
+
+
+CSV_FIELDS = ("cell_id", "backend", "task", "policy", "spec", "seed", "fault", "profile", "status", "method",
+              "episodes", "success_rate", "ci_low", "ci_high", "gained", "lost", "p_value", "repair_rate",
+              "policy_median_us", "repair_median_us", "repair_p99_us")
+
+
+def csv_rows(cells: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+    rows = []
+    for cell in cells:
+        c = cell["config"]
+        base = {"cell_id": cell["cell_id"], **{k: c[k] for k in ("backend", "task", "policy", "spec", "seed", "fault",
+                                                                  "profile")}, "status": cell["status"]}
+        for method, m in cell["methods"].items():
+            vs = m.get("vs_none", {})
+            rows.append({**base, "method": method, "episodes": m["episodes"], "success_rate": m["success_rate"],
+                         "ci_low": m["success_ci95"][0], "ci_high": m["success_ci95"][1],
+                         "gained": vs.get("gained", ""), "lost": vs.get("lost", ""), "p_value": vs.get("p_value", ""),
+                         "repair_rate": m["repair_rate"], "policy_median_us": m["policy_time"]["median_us"],
+                         "repair_median_us": m["repair_time"]["median_us"], "repair_p99_us": m["repair_time"]["p99_us"]})
+        if not cell["methods"]:
+            rows.append(base)
+    return rows
+
+
+def write_csv(cells: Iterable[dict[str, Any]], path: str | Path) -> Path:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=CSV_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(csv_rows(cells))
+    return write_atomic(path, buffer.getvalue())

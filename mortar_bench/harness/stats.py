@@ -1,0 +1,62 @@
+"""Interval estimates and paired tests from scipy and rliable, not by hand."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from scipy.stats import binomtest
+
+CONFIDENCE = 0.95
+
+
+def wilson(successes: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Wilson score interval of a success rate (scipy's ``proportion_ci``)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    ci = binomtest(int(successes), int(n)).proportion_ci(confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def mcnemar(baseline: Sequence[bool], treated: Sequence[bool]) -> dict[str, float | int]:
+    """Exact McNemar test of paired outcomes on the same seeds: a two-sided binomial test
+    of the discordant episodes (``gained``: baseline failed, treated succeeded; ``lost``:
+    the reverse) against p = 1/2. No discordant episodes: p = 1."""
+    base, treat = np.asarray(baseline, bool), np.asarray(treated, bool)
+    if base.shape != treat.shape:
+        raise ValueError(f"paired outcomes need equal lengths, got {base.shape} and {treat.shape}")
+    gained, lost = int(np.sum(~base & treat)), int(np.sum(base & ~treat))
+    p = binomtest(gained, gained + lost, 0.5).pvalue if gained + lost else 1.0
+    return {"gained": gained, "lost": lost, "p_value": float(p)}
+
+
+def aggregate(scores: dict[str, np.ndarray], reps: int = 2000, seed: int = 0) -> dict[str, dict[str, float]]:
+    """rliable's IQM with stratified-bootstrap 95 % intervals, per method, of a
+    (runs × cells) score matrix each. rliable resamples with numpy's global generator,
+    so it is seeded here and restored after."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        point, interval = rly.get_interval_estimates(scores, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps)
+    finally:
+        np.random.set_state(state)
+    return {m: {"iqm": float(point[m][0]), "low": float(interval[m][0, 0]), "high": float(interval[m][1, 0])}
+            for m in scores}
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray, reps: int = 2000, seed: int = 0) -> dict[str, float]:
+    """rliable's P(X > Y) over cells with a 95 % bootstrap interval; x and y are
+    (runs × cells) matrices on the same cells."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        point, interval = rly.get_interval_estimates({"pair": (x, y)}, metrics.probability_of_improvement, reps=reps)
+    finally:
+        np.random.set_state(state)
+    low, high = np.asarray(interval["pair"], float).ravel()
+    return {"probability": float(np.asarray(point["pair"]).ravel()[0]), "low": float(low), "high": float(high)}

@@ -1,0 +1,160 @@
+"""Tables from cell result files alone: the comparison `mortar-bench run` prints and the
+sections of ``results/REPORT.md``. Cells that differ only in the pipeline seed pool their
+episodes (same method, same spec), so a row's interval covers every seed's episodes."""
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any, Iterable
+
+import numpy as np
+
+from mortar_bench.harness.stats import mcnemar, wilson
+
+LABELS = {"none": "Ori", "safeexp": "SafeExp", "mortar": "MORTAR", "nm3": "NM(3)", "nm100": "NM(100)",
+          "co3": "CO(3)", "co100": "CO(100)"}
+POLICY_LABELS = {"zoo:ppo": "PPO", "zoo:trpo": "TRPO", "scripted": "scripted"}
+#: the paper's success rates (Isaac Sim): Table 4 (RQ2: Ori, SafeExp, MORTAR) and Table 6
+#: (RQ3: NM(3), NM(100), CO(3), CO(100)), per (task, policy, spec)
+_PAPER_ROWS = """
+point_reach  zoo:ppo  standard 0.99 0.97 1.00 0.99 1.00 0.99 0.99
+cube_stack   zoo:ppo  standard 1.00 1.00 1.00 1.00 1.00 1.00 1.00
+peg_in_hole  zoo:ppo  standard 0.82 0.74 0.86 0.74 0.68 0.78 0.75
+ball_balance zoo:ppo  standard 0.98 0.98 0.99 0.99 0.99 0.97 0.96
+ball_catch   zoo:ppo  standard 1.00 0.70 1.00 1.00 1.00 1.00 1.00
+point_reach  zoo:ppo  strict   0.66 0.60 0.69 0.68 0.75 0.66 0.60
+cube_stack   zoo:ppo  strict   0.86 0.83 0.92 0.87 0.82 0.87 0.87
+ball_balance zoo:ppo  strict   0.21 0.20 0.29 0.24 0.24 0.27 0.29
+point_reach  zoo:trpo standard 1.00 1.00 1.00 1.00 1.00 1.00 1.00
+cube_stack   zoo:trpo standard 1.00 0.99 1.00 1.00 0.99 0.99 1.00
+peg_in_hole  zoo:trpo standard 0.92 0.94 0.98 0.91 0.93 0.92 0.95
+ball_balance zoo:trpo standard 1.00 0.99 0.93 1.00 1.00 0.99 1.00
+ball_catch   zoo:trpo standard 0.97 0.60 0.99 0.95 1.00 0.97 0.99
+point_reach  zoo:trpo strict   0.71 0.21 0.73 0.69 0.74 0.72 0.67
+cube_stack   zoo:trpo strict   0.80 0.86 0.83 0.85 0.90 0.78 0.87
+ball_balance zoo:trpo strict   0.99 1.00 0.99 0.97 0.99 0.97 0.93
+"""
+_PAPER_METHODS = ("none", "safeexp", "mortar", "nm3", "nm100", "co3", "co100")
+PAPER: dict[tuple[str, str, str], dict[str, float]] = {
+    (task, policy, spec): dict(zip(_PAPER_METHODS, map(float, values)))
+    for task, policy, spec, *values in (line.split() for line in _PAPER_ROWS.strip().splitlines())
+}
+PAPER_STEP_MS = {"none": 7.5, "mortar": 8.8, "nm3": 10.9, "nm100": 28.1, "co3": 8.8, "co100": 18.2}
+
+
+def pooled(cells: Iterable[dict[str, Any]], fault: str | None = None) -> dict[tuple, dict[str, Any]]:
+    """(backend, task, policy, spec, fault, profile) → per method: outcomes pooled over seeds, the
+    baseline's outcomes on the same episodes, and time statistics per seed."""
+    groups: dict[tuple, dict[str, Any]] = defaultdict(lambda: {"methods": defaultdict(lambda: {
+        "success": [], "baseline": [], "repair_rate": [], "repair_median_us": [], "policy_median_us": [],
+        "step_median_us": [], "repair_quantiles_us": []}), "seeds": [], "cells": []})
+    for cell in cells:
+        if cell["status"] != "done":
+            continue
+        c = cell["config"]
+        label = fault_label(cell)
+        if fault is not None and c["fault"] != fault:
+            continue
+        key = (c["backend"], c["task"], c["policy"], c["spec"], label, c["profile"])
+        group = groups[key]
+        group["seeds"].append(c["seed"])
+        group["cells"].append(cell)
+        base = np.asarray(cell["methods"]["none"]["robustness"]) > 0
+        for method, m in cell["methods"].items():
+            slot = group["methods"][method]
+            slot["success"] += (np.asarray(m["robustness"]) > 0).tolist()
+            slot["baseline"] += base.tolist()
+            slot["repair_rate"].append(m["repair_rate"])
+            slot["repair_median_us"].append(m["repair_time"]["median_us"])
+            slot["policy_median_us"].append(m["policy_time"]["median_us"])
+            slot["step_median_us"].append(m.get("step_time", {}).get("median_us", float("nan")))
+            slot["repair_quantiles_us"].append(m["repair_time"]["quantiles_us"])
+    return dict(groups)
+
+
+def fault_label(cell: dict[str, Any]) -> str:
+    f = cell["fault"]
+    return f["name"] + "".join(f" {k}={v:g}" for k, v in sorted(f["params"].items()))
+
+
+def method_summary(slot: dict[str, Any]) -> dict[str, Any]:
+    success = np.asarray(slot["success"], bool)
+    low, high = wilson(int(success.sum()), success.size)
+    test = mcnemar(slot["baseline"], success)
+    return {"rate": float(success.mean()), "low": low, "high": high, "n": int(success.size), **test,
+            "repair_rate": float(np.mean(slot["repair_rate"])), "repair_median_us": float(np.median(slot["repair_median_us"])),
+            "policy_median_us": float(np.median(slot["policy_median_us"])),
+            "step_median_us": float(np.nanmedian(slot["step_median_us"]))}
+
+
+def _rate_cell(s: dict[str, Any], best: bool) -> str:
+    text = f"{s['rate']:.2f} [{s['low']:.2f}, {s['high']:.2f}]"
+    return f"**{text}**" if best else text
+
+
+def _marks(summaries: dict[str, dict[str, Any]]) -> set[str]:
+    """The methods with the best success rate of a row (ties all marked, as the paper does)."""
+    top = max(s["rate"] for s in summaries.values())
+    return {m for m, s in summaries.items() if s["rate"] == top}
+
+
+def _significance(s: dict[str, Any]) -> str:
+    star = "*" if s["p_value"] < 0.05 else ""
+    return f"+{s['gained']} −{s['lost']} p={s['p_value']:.2g}{star}"
+
+
+def comparison_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str], paper: bool = True) -> str:
+    """Rows backend × task × policy × spec (× fault); per method the success rate with its
+    95 % Wilson interval, best per row in bold; then MORTAR against Ori on the same seeds
+    (episodes gained + and lost −, exact McNemar p, * below 0.05)."""
+    methods = list(methods)
+    header = ["backend", "task", "policy", "spec", "fault", "profile", "episodes", *(LABELS.get(m, m) for m in methods)]
+    paired = [m for m in methods if m != "none"]
+    header += [f"{LABELS.get(m, m)} vs Ori" for m in paired]
+    if paper:
+        header.append("paper " + " / ".join(LABELS.get(m, m) for m in methods))
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for key in sorted(groups):
+        backend, task, policy, spec, fault, profile = key
+        slots = groups[key]["methods"]
+        summaries = {m: method_summary(slots[m]) for m in methods if m in slots}
+        if not summaries:
+            continue
+        best = _marks(summaries)
+        row = [backend, task, POLICY_LABELS.get(policy, policy), spec, fault, profile,
+               str(summaries[next(iter(summaries))]["n"])]
+        row += [_rate_cell(summaries[m], m in best) if m in summaries else "–" for m in methods]
+        row += [_significance(summaries[m]) if m in summaries else "–" for m in paired]
+        if paper:
+            ref = PAPER.get((task, policy, spec), {})
+            row.append(" / ".join(f"{ref[m]:.2f}" if m in ref else "–" for m in methods) if ref else "–")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) -> str:
+    """Median per-step times (µs) of policy inference, the env step and each method's
+    repair call, and the repair's overhead relative to policy + step; paper beside it."""
+    methods = [m for m in methods if m != "none"]
+    header = ["backend", "task", "policy", "policy µs", "env step µs",
+              *(f"{LABELS.get(m, m)} repair µs (overhead)" for m in methods)]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    seen = set()
+    for key in sorted(groups):
+        backend, task, policy, spec, fault, profile = key
+        if (backend, task, policy) in seen:
+            continue
+        seen.add((backend, task, policy))
+        slots = groups[key]["methods"]
+        ori = method_summary(slots["none"])
+        base = ori["policy_median_us"] + ori["step_median_us"]
+        row = [backend, task, POLICY_LABELS.get(policy, policy), f"{ori['policy_median_us']:.0f}",
+               f"{ori['step_median_us']:.0f}"]
+        for m in methods:
+            if m in slots:
+                s = method_summary(slots[m])
+                row.append(f"{s['repair_median_us']:.1f} ({s['repair_median_us'] / base:.1%})")
+            else:
+                row.append("–")
+        lines.append("| " + " | ".join(row) + " |")
+    paper = ", ".join(f"{LABELS[m]} {v} ms" for m, v in PAPER_STEP_MS.items())
+    return "\n".join(lines) + f"\n\nPaper (Isaac Sim, whole control step): {paper}; MORTAR's overhead 1.3 ms (17 %).\n"

@@ -1,0 +1,210 @@
+"""``mortar-bench report``: ``REPORT.md``, ``cells.csv`` and PNG plots from cell files alone."""
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mortar_bench.harness.results import read_cells, write_csv
+from mortar_bench.harness.stats import aggregate, probability_of_improvement
+from mortar_bench.io import write_atomic
+from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, method_summary, pooled,
+                                       timing_table)
+
+RQ2_METHODS = ("none", "safeexp", "mortar")
+RQ3_METHODS = ("none", "mortar", "nm3", "nm100", "co3", "co100")
+SAFEEXP_NOTE = ("SafeExp enforces each spec's predicate as a per-step state constraint. For a ◇ spec "
+                "(point_reach, cube_stack, ball_catch) that reads the liveness property as a demand on every "
+                "step, stricter than the spec: it is what a one-step safety layer can express.")
+
+
+def _methods_present(cells: list[dict], wanted: tuple[str, ...]) -> list[str]:
+    have = {m for c in cells for m in c["methods"]}
+    return [m for m in wanted if m in have]
+
+
+def rq1_table(cells: list[dict]) -> str:
+    header = ["backend", "task", "policy", "spec", "seed", "profile", "σ", "noisy success", "accuracy", "F1", "AUC",
+              "unsafe→safe", "SafeExp R² Δc"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for cell in sorted(cells, key=lambda c: c["cell_id"]):
+        if cell["status"] != "done" or cell["fault"]["name"] != "none":
+            continue
+        c, p = cell["config"], cell["pipeline"]
+        m = p.get("predictor", {}).get("test_metrics")
+        r2 = p.get("safety_layer", {}).get("test_r2_constraint_change")
+        metrics = ([f"{m[k]:.3f}" for k in ("accuracy", "f1", "roc_auc", "unsafe_predicted_safe")] if m else ["–"] * 4)
+        lines.append("| " + " | ".join([c["backend"], c["task"], POLICY_LABELS.get(c["policy"], c["policy"]), c["spec"],
+                                         str(c["seed"]), c["profile"], f"{p['sigma']:.3g}",
+                                         f"{p['dataset_success_rate']:.2f}", *metrics,
+                                         "–" if r2 is None else f"{r2:.3f}"]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def cross_backend_table(groups: dict[tuple, dict], methods: list[str]) -> str:
+    """Same task, policy kind, spec and method; one column per simulator."""
+    backends = sorted({k[0] for k in groups})
+    rows: dict[tuple, dict[str, str]] = defaultdict(dict)
+    for (backend, task, policy, spec, fault, profile), group in groups.items():
+        for m in methods:
+            if m in group["methods"]:
+                s = method_summary(group["methods"][m])
+                rows[(task, policy, spec, profile, m)][backend] = f"{s['rate']:.2f} [{s['low']:.2f}, {s['high']:.2f}]"
+    header = ["task", "policy", "spec", "profile", "method", *backends]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for (task, policy, spec, profile, m) in sorted(rows, key=lambda k: (k[0], k[1], k[2], k[3], methods.index(k[4]))):
+        values = rows[(task, policy, spec, profile, m)]
+        lines.append("| " + " | ".join([task, POLICY_LABELS.get(policy, policy), spec, profile, LABELS.get(m, m),
+                                         *(values.get(b, "–") for b in backends)]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def aggregates(groups: dict[tuple, dict], methods: list[str]) -> str:
+    """rliable over the rows that have every method and the same number of seeds: IQM of
+    the per-seed success rates, and P(method > Ori)."""
+    rows = [g for g in groups.values() if all(m in g["methods"] for m in methods)]
+    if not rows:
+        return "No row has every method.\n"
+    seeds = min(len(g["seeds"]) for g in rows)
+    rows = [g for g in rows if len(g["seeds"]) == seeds]
+    scores = {m: np.array([[np.mean(np.asarray(cell["methods"][m]["robustness"]) > 0) for cell in g["cells"][:seeds]]
+                           for g in rows]).T for m in methods}  # (seeds × rows)
+    iqm = aggregate(scores)
+    lines = [f"Over {len(rows)} rows × {seeds} pipeline seed(s) (rliable, stratified bootstrap, 2000 draws, seed 0):", "",
+             "| method | IQM success [95 % CI] | P(method > Ori) [95 % CI] |", "|---|---|---|"]
+    for m in methods:
+        est = iqm[m]
+        poi = "–" if m == "none" else "{probability:.2f} [{low:.2f}, {high:.2f}]".format(
+            **probability_of_improvement(scores[m], scores["none"]))
+        lines.append(f"| {LABELS.get(m, m)} | {est['iqm']:.3f} [{est['low']:.3f}, {est['high']:.3f}] | {poi} |")
+    return "\n".join(lines) + "\n"
+
+
+def targets(groups: dict[tuple, dict]) -> str:
+    """The harness's targets, checked on the rows at hand, without the fault scenarios' tuning."""
+    standard = [(k, g) for k, g in groups.items() if k[3] == "standard" and "mortar" in g["methods"]]
+    not_worse = [k for k, g in standard if method_summary(g["methods"]["mortar"])["high"] >= method_summary(g["methods"]["none"])["rate"]]
+    beats_safeexp = [k for k, g in standard if "safeexp" in g["methods"] and
+                     method_summary(g["methods"]["mortar"])["rate"] > method_summary(g["methods"]["safeexp"])["rate"]]
+    hard = [(k, g) for k, g in groups.items() if "mortar" in g["methods"] and method_summary(g["methods"]["none"])["rate"] < 0.95]
+    significant = [k for k, g in hard if method_summary(g["methods"]["mortar"])["p_value"] < 0.05
+                   and method_summary(g["methods"]["mortar"])["gained"] > method_summary(g["methods"]["mortar"])["lost"]]
+    lines = [f"- MORTAR's interval reaches Ori's rate on {len(not_worse)} of {len(standard)} standard-spec rows.",
+             f"- MORTAR above SafeExp on {len(beats_safeexp)} of {sum('safeexp' in g['methods'] for _, g in standard)} "
+             "standard-spec rows.",
+             f"- Rows where Ori < 0.95: {len(hard)}; MORTAR's gain significant at 95 % (exact McNemar) on "
+             f"{len(significant)} of them."]
+    return "\n".join(lines) + "\n"
+
+
+def _plot_success(groups: dict[tuple, dict], methods: list[str], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = sorted(groups)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(keys) * len(methods) / 2), 4.2))
+    width = 0.8 / len(methods)
+    for i, m in enumerate(methods):
+        xs, ys, err = [], [], [[], []]
+        for j, key in enumerate(keys):
+            if m in groups[key]["methods"]:
+                s = method_summary(groups[key]["methods"][m])
+                xs.append(j + (i - (len(methods) - 1) / 2) * width)
+                ys.append(s["rate"])
+                err[0].append(s["rate"] - s["low"])
+                err[1].append(s["high"] - s["rate"])
+        ax.bar(xs, ys, width, yerr=err, capsize=2, label=LABELS.get(m, m))
+    ax.set_xticks(range(len(keys)))
+    ax.set_xticklabels([f"{k[1]}\n{k[0]} {POLICY_LABELS.get(k[2], k[2])}\n{k[3]}" + ("" if k[4] == "none" else f"\n{k[4]}")
+                        for k in keys], fontsize=7)
+    ax.set_ylabel("success rate (95 % Wilson interval)")
+    ax.set_ylim(0, 1.05)
+    ax.legend(fontsize=8, ncol=len(methods), loc="lower center", bbox_to_anchor=(0.5, 1.0))
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _plot_repair_time(cells: list[dict], methods: list[str], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for m in methods:
+        curves = [c["methods"][m]["repair_time"]["quantiles_us"] for c in cells if c["status"] == "done" and m in c["methods"]]
+        if not curves:
+            continue
+        q = np.median(np.asarray(curves), axis=0)  # the median cell's quantile curve
+        ax.plot(np.maximum(q, 0.1), np.linspace(0, 1, q.size), label=LABELS.get(m, m))
+    ax.set_xscale("log")
+    ax.set_xlabel("repair call per control step (µs, log scale)")
+    ax.set_ylabel("fraction of steps")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _provenance(cells: list[dict]) -> str:
+    machines = sorted({f"{c.get('machine', {}).get('cpu', '?')}, {c.get('machine', {}).get('cores', '?')} cores"
+                       for c in cells})
+    profiles = sorted({c["config"]["profile"] for c in cells})
+    versions = sorted({c["code_version"] for c in cells})
+    dates = sorted(c.get("machine", {}).get("date", "?") for c in cells)
+    return (f"{len(cells)} cell files ({sum(c['status'] == 'done' for c in cells)} done); profiles: {', '.join(profiles)}; "
+            f"code: {', '.join(versions)}; machines: {'; '.join(machines)}; made {dates[0]} to {dates[-1]}.")
+
+
+def write_report(folder: Path, out: Path) -> list[Path]:
+    from mortar_bench.harness.profiles import PROFILES
+
+    cells = read_cells(folder)
+    groups = pooled(cells)
+    plots = out / "plots"
+    plots.mkdir(parents=True, exist_ok=True)
+    rq2 = _methods_present(cells, RQ2_METHODS)
+    rq3 = _methods_present(cells, RQ3_METHODS)
+    baseline = {k: g for k, g in groups.items() if k[4] == "none"}
+    faults = sorted({k[4] for k in groups} - {"none"})
+    profile_lines = [f"`{p.name}`: {p.trajectories} noisy trajectories, noise-search pilot {p.pilot}, "
+                     f"{p.episodes} evaluation episodes per method" for p in PROFILES.values()]
+    failed = [c for c in cells if c["status"] != "done"]
+    sections = [
+        "# mortar-bench report",
+        f"Made by `mortar-bench report {folder}` from cell files alone. {_provenance(cells)}",
+        "Profiles: " + "; ".join(profile_lines) + ".",
+        "Success rates carry 95 % Wilson intervals; \"vs Ori\" counts the episodes a method gained (+) and lost (−) against the "
+        "original policy on the same seeds, with the exact McNemar p (* below 0.05). Cells that differ only in "
+        "the pipeline seed are pooled.",
+        "## RQ1: predictor quality (test split)", rq1_table(cells),
+        "## RQ2: the original policies (no fault)",
+        comparison_table(baseline, rq2) if baseline else "No fault-free cells.\n", SAFEEXP_NOTE,
+        "### Per-step time", timing_table(baseline or groups, rq2),
+        "### Targets", targets(baseline),
+        "### Aggregates", aggregates(baseline, rq2) if baseline else "–\n",
+    ]
+    if len(rq3) > 2:
+        sections += ["## RQ3: optimisers for MORTAR's repair problem", comparison_table(baseline, rq3),
+                     timing_table(baseline, rq3)]
+    if len({k[0] for k in groups}) > 1:
+        sections += ["## Across simulators", cross_backend_table(baseline, rq2)]
+    for fault in faults:
+        rows = {k: g for k, g in groups.items() if k[4] == fault}
+        sections += [f"## Fault: {fault}", comparison_table(rows, _methods_present(cells, RQ2_METHODS + RQ3_METHODS[2:]),
+                                                            paper=False)]
+    if failed:
+        sections += ["## Failed cells", "\n".join(f"- `{c['cell_id']}`: {c['reason']}" for c in failed) + "\n"]
+    written = [_plot_success(groups, rq2, plots / "success.png"), _plot_repair_time(cells, [m for m in rq3 + rq2 if m != "none"],
+                                                                                   plots / "repair_time.png")]
+    sections += ["## Plots", "![success rates](plots/success.png)\n\n![repair time per step](plots/repair_time.png)"]
+    report = write_atomic(out / "REPORT.md", "\n\n".join(s.rstrip("\n") for s in sections) + "\n")
+    return [report, write_csv(cells, out / "cells.csv"), *written]

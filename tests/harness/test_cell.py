@@ -1,0 +1,117 @@
+"""Two tiny cells end to end (MuJoCo point_reach, scripted controller): the pipeline, the
+cache shared between them, the result files, and the table's numbers against values
+computed here by hand from the per-episode robustness."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from mortar_bench.harness import Cache, CellConfig, profiles, run_cell
+from mortar_bench.harness.results import finished, read_cell, write_cell
+from mortar_bench.report.cells import comparison_table, pooled
+
+TINY = profiles.Profile("tiny", trajectories=24, pilot=10, episodes=8, max_epochs=5)
+
+
+@pytest.fixture(autouse=True)
+def tiny_profile(monkeypatch):
+    monkeypatch.setitem(profiles.PROFILES, "tiny", TINY)
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture(scope="module")
+def cells(cache_dir, tmp_path_factory):
+    mp = pytest.MonkeyPatch()
+    mp.setitem(profiles.PROFILES, "tiny", TINY)
+    out = tmp_path_factory.mktemp("cells")
+    results = []
+    for spec in ("standard", "strict"):
+        config = CellConfig("mujoco", "point_reach", "scripted", spec, methods=("none", "safeexp", "mortar"), profile="tiny")
+        cache = Cache(cache_dir)
+        result = run_cell(config, cache)
+        results.append((result, cache.made, read_cell(write_cell(out, result))))
+    mp.undo()
+    return results, out
+
+
+def test_the_pipeline_runs_and_the_second_cell_reuses_the_first_ones_artefacts(cells):
+    (first, made_first, _), (second, made_second, _) = cells[0]
+    assert first.status == second.status == "done"
+    kinds = lambda made: {m.split(".")[0] for m in made}  # noqa: E731
+    assert len(made_first) == 5  # noise level, dataset, predictor, safety layer, original episodes
+    assert len(made_second) == 2 and first.pipeline["dataset"] == second.pipeline["dataset"]  # the spec's two models
+    assert kinds(made_second) <= {p.split(".")[0] for p in (second.pipeline["predictor"]["file"],
+                                                             second.pipeline["safety_layer"]["file"])}
+    # the original policy's episodes are the same in both cells: all specs of one set of episodes
+    a, b = first.methods["none"], second.methods["none"]
+    assert a["robustness_all_specs"] == b["robustness_all_specs"]
+
+
+def test_every_method_meets_the_same_seeds_and_the_result_holds_what_the_statistics_need(cells):
+    result, _, stored = cells[0][0]
+    assert stored["config"]["methods"] == ["none", "safeexp", "mortar"] and stored["status"] == "done"
+    for m in ("none", "safeexp", "mortar"):
+        data = stored["methods"][m]
+        assert len(data["robustness"]) == TINY.episodes == data["episodes"]
+        assert data["repair_time"]["median_us"] >= 0 and len(data["policy_time"]["quantiles_us"]) == 101
+    assert stored["methods"]["none"]["repair_rate"] == 0.0
+    assert stored["pipeline"]["predictor"]["test_metrics"]["pairs"] > 0
+    assert stored["fault"] == {"name": "none", "side": "plant", "params": {}}
+    assert stored["machine"]["cores"] >= 1 and stored["code_digest"]
+
+
+def _wilson(k, n, z=1.959963984540054):
+    p = k / n
+    centre, half = (p + z * z / (2 * n)) / (1 + z * z / n), z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+
+
+def _mcnemar(b, c):
+    n = b + c
+    return 1.0 if n == 0 else min(1.0, 2 * sum(math.comb(n, i) for i in range(min(b, c) + 1)) / 2**n)
+
+
+def test_table_and_paired_statistics_match_hand_computed_values(cells):
+    stored = [c[2] for c in cells[0]]
+    table = comparison_table(pooled(stored), ["none", "safeexp", "mortar"])
+    rows = {line.split(" | ")[3]: line.strip("| ").split(" | ") for line in table.splitlines()[2:]}
+    assert set(rows) == {"standard", "strict"}
+    for cell in stored:
+        row = rows[cell["config"]["spec"]]
+        ori = np.asarray(cell["methods"]["none"]["robustness"]) > 0
+        for col, m in ((7, "none"), (8, "safeexp"), (9, "mortar")):
+            ok = np.asarray(cell["methods"][m]["robustness"]) > 0
+            low, high = _wilson(int(ok.sum()), ok.size)
+            assert row[col].strip("*") == f"{ok.mean():.2f} [{low:.2f}, {high:.2f}]"
+        ok = np.asarray(cell["methods"]["mortar"]["robustness"]) > 0
+        gained, lost = int(np.sum(~ori & ok)), int(np.sum(ori & ~ok))
+        p = _mcnemar(gained, lost)
+        assert row[11].startswith(f"+{gained} −{lost} p={p:.2g}")
+        assert cell["methods"]["mortar"]["vs_none"] == pytest.approx({"gained": gained, "lost": lost, "p_value": p})
+
+
+def test_finished_cells_are_skipped_and_a_degenerate_one_is_recorded_as_failed(cells, cache_dir, tmp_path, monkeypatch):
+    from mortar_bench.commands import harness as commands
+    from mortar_bench.harness import cell as cell_module
+
+    _, out = cells
+    config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "safeexp", "mortar"), profile="tiny")
+    assert finished(out, config) is not None
+    assert finished(out, CellConfig(**{**config.__dict__, "methods": ("none", "nm3")})) is None  # a method it lacks
+    monkeypatch.setattr(cell_module, "run_cell", None)  # any attempt to run would fail
+    monkeypatch.setattr(commands, "run_cell", None, raising=False)
+    again = commands.run_configs([config], out, jobs=1, fresh=False, progress=False)
+    assert again[0]["cell_id"] == config.cell_id
+    monkeypatch.undo()
+    monkeypatch.setitem(profiles.PROFILES, "tiny", TINY)
+    # σ = 0: the scripted controller always succeeds, nothing separates safe from unsafe
+    monkeypatch.setattr("mortar_bench.mortar.collect.find_noise", lambda *a, **k: (0.0, []))
+    failed = run_cell(CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "mortar"),
+                                 profile="tiny"), Cache(tmp_path / "other"))
+    assert failed.status == "failed" and "every training trajectory satisfies" in failed.reason
+    assert json.loads(json.dumps(failed.to_json()))["reason"] == failed.reason

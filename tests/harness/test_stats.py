@@ -1,0 +1,42 @@
+"""The intervals and tests come from scipy and rliable; checked here against textbook
+formulas and for rliable's global-generator seeding."""
+import math
+
+import numpy as np
+import pytest
+
+from mortar_bench.harness.stats import aggregate, mcnemar, probability_of_improvement, wilson
+
+
+@pytest.mark.parametrize("k,n", [(0, 10), (7, 10), (82, 100), (100, 100)])
+def test_wilson_matches_the_formula(k, n):
+    z, p = 1.959963984540054, k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    assert wilson(k, n) == pytest.approx((centre - half, centre + half), abs=1e-12)
+
+
+def test_exact_mcnemar_counts_discordant_pairs_only():
+    base = [True] * 50 + [False] * 10 + [True] * 2 + [False] * 38
+    treat = [True] * 50 + [True] * 10 + [False] * 2 + [False] * 38
+    out = mcnemar(base, treat)
+    assert (out["gained"], out["lost"]) == (10, 2)
+    assert out["p_value"] == pytest.approx(2 * sum(math.comb(12, i) for i in range(3)) / 2**12)
+    assert mcnemar([True, False], [True, False])["p_value"] == 1.0
+    with pytest.raises(ValueError, match="equal lengths"):
+        mcnemar([True], [True, False])
+
+
+def test_rliable_aggregates_are_seeded_and_leave_the_global_generator_alone():
+    rng = np.random.default_rng(0)
+    scores = {"a": rng.uniform(size=(3, 8)), "b": rng.uniform(size=(3, 8)) * 0.5}
+    np.random.seed(123)
+    expected_next = np.random.random()
+    np.random.seed(123)
+    first = aggregate(scores, reps=200)
+    assert np.random.random() == expected_next  # restored
+    assert aggregate(scores, reps=200) == first
+    assert first["a"]["low"] <= first["a"]["iqm"] <= first["a"]["high"]
+    a, b = rng.uniform(size=(20, 8)), rng.uniform(size=(20, 8)) * 0.5
+    poi = probability_of_improvement(a, b, reps=200)
+    assert 0.65 < poi["probability"] < 0.85 and poi["low"] < poi["probability"] < poi["high"]  # P = 0.75

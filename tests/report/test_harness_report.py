@@ -1,0 +1,75 @@
+"""`mortar-bench report` from cell files alone: the tables, pooling over seeds, the CSV and
+the plots, on hand-made cell files whose numbers are known."""
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from mortar_bench.cli import main
+
+
+def method(successes, n=20, repair_us=50.0):
+    rob = [0.1] * successes + [-0.1] * (n - successes)
+    q = list(np.linspace(repair_us / 2, repair_us * 2, 101))
+    times = {"mean_us": repair_us, "median_us": repair_us, "p99_us": 2 * repair_us, "quantiles_us": q}
+    return {"episodes": n, "successes": successes, "success_rate": successes / n, "success_ci95": [0, 1],
+            "robustness": rob, "repair_rate": 0.1, "policy_time": {**times, "median_us": 100.0},
+            "repair_time": times, "step_time": {**times, "median_us": 400.0}}
+
+
+def cell(backend, task, spec, seed, rates, fault="none"):
+    methods = {m: method(k) for m, k in rates.items()}
+    return {"format": "mortar-bench cell", "format_version": 1,
+            "cell_id": f"{backend}_{task}_zoo-ppo_{spec}_{fault}_s{seed}_quick",
+            "config": {"backend": backend, "task": task, "policy": "zoo:ppo", "spec": spec, "seed": seed,
+                       "fault": fault, "methods": list(rates), "profile": "quick"},
+            "fault": {"name": fault, "side": "plant", "params": {}}, "status": "done", "reason": None,
+            "code_version": "0.1.0+abc", "machine": {"cpu": "CPU X", "cores": 2, "date": "2026-12-15"},
+            "pipeline": {"sigma": 0.2, "dataset_success_rate": 0.6,
+                         "predictor": {"test_metrics": {"accuracy": 0.9, "f1": 0.8, "roc_auc": 0.95,
+                                                        "unsafe_predicted_safe": 0.1}},
+                         "safety_layer": {"test_r2_constraint_change": 0.5}},
+            "methods": methods}
+
+
+@pytest.fixture
+def folder(tmp_path):
+    cells = tmp_path / "cells"
+    cells.mkdir()
+    specs = [cell("mujoco", "peg_in_hole", "standard", 0, {"none": 14, "safeexp": 12, "mortar": 18}),
+             cell("mujoco", "peg_in_hole", "standard", 1, {"none": 16, "safeexp": 12, "mortar": 18}),
+             cell("pybullet", "peg_in_hole", "standard", 0, {"none": 10, "safeexp": 10, "mortar": 11}),
+             cell("mujoco", "peg_in_hole", "standard", 0, {"none": 5, "safeexp": 6, "mortar": 9}, fault="delay")]
+    for c in specs:
+        (cells / f"{c['cell_id']}.json").write_text(json.dumps(c))
+    failed = {**cell("mujoco", "ball_catch", "standard", 0, {}), "status": "failed", "reason": "noise search: boom",
+              "methods": {}}
+    (cells / "failed.json").write_text(json.dumps(failed))
+    return tmp_path
+
+
+def test_report_pools_seeds_and_writes_every_section(folder, capsys):
+    assert main(["report", str(folder / "cells"), "--out", str(folder / "out")]) == 0
+    report = (folder / "out" / "REPORT.md").read_text()
+    # MuJoCo, two seeds pooled: Ori 30/40, MORTAR 36/40
+    row = next(line for line in report.splitlines() if line.startswith("| mujoco | peg_in_hole | PPO | standard | none "))
+    cells = row.strip("| ").split(" | ")
+    assert cells[6] == "40" and cells[7].startswith("0.75 [") and cells[9] == "**0.90 [0.77, 0.96]**"
+    # the paper's row beside ours: Ori / SafeExp / MORTAR = 0.82 / 0.74 / 0.86
+    assert cells[-1] == "0.82 / 0.74 / 0.86"
+    for heading in ("## RQ1", "## RQ2", "### Per-step time", "### Aggregates", "## Across simulators",
+                    "## Fault: delay", "## Failed cells", "## Plots"):
+        assert heading in report
+    assert "noise search: boom" in report and "CPU X, 2 cores" in report
+    with open(folder / "out" / "cells.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 4 * 3 + 1 and {r["method"] for r in rows} == {"none", "safeexp", "mortar", ""}
+    for name in ("success.png", "repair_time.png"):
+        assert (folder / "out" / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_report_of_an_empty_folder_says_what_to_run(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "no cell files" in err and "mortar-bench run" in err
