@@ -232,7 +232,7 @@ def _cmd_rq1(args: argparse.Namespace) -> int:
     from mortar_bench.backends import get_backend
     from mortar_bench.mortar.collect import NoiseSearchError
     from mortar_bench.policies.base import check_policy_kind
-    from mortar_bench.report.rq1 import run_rq1
+    from mortar_bench.harness.rq1 import run_rq1
 
     get_backend(args.backend)
     tasks = list(TASKS) if args.tasks == "all" else [t.strip() for t in args.tasks.split(",")]
@@ -268,49 +268,26 @@ def _cmd_rq1_report(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from mortar_bench.backends import get_backend
     from mortar_bench.policies.hyperparams import hyperparameters
-    from mortar_bench.policies.train import train
-    from mortar_bench.policies.zoo import add_to_zoo, evaluate_for_zoo, load_trusted_policy
+    from mortar_bench.policies.zoo import train_for_zoo
 
     hyperparameters(args.algo, args.task)  # fail on bad names before workers start
     get_backend(args.backend)
-    run = train(args.backend, args.task, args.algo, args.steps, args.seed, args.envs, args.resume,
-                run_dir=args.run_dir, progress=sys.stderr.isatty())
-    policy = load_trusted_policy(run["policy"], args.algo)  # written by this very run
-    evaluation = evaluate_for_zoo(args.backend, args.task, policy, progress=sys.stderr.isatty())
-    report = {**{k: v for k, v in run.items() if k != "hyperparameters"},
-              **{k: v for k, v in evaluation.items() if k != "eval_robustness"}}
-    if args.add_to_zoo:
-        add_to_zoo(run, args.backend, args.task, args.algo, evaluation, args.note)
-        report["added_to_zoo"] = True
+    report = train_for_zoo(args.backend, args.task, args.algo, args.steps, args.seed, args.envs, args.resume,
+                           args.run_dir, args.add_to_zoo, args.note, progress=sys.stderr.isatty())
     print(json.dumps(report, indent=None if args.json else 1))
     return 0
 
 
 def _cmd_zoo(args: argparse.Namespace) -> int:
-    from mortar_bench.policies.zoo import manifest
+    from mortar_bench.policies.zoo import manifest, zoo_table
 
     rows = manifest()
     if args.json:
         print(json.dumps(rows))
-        return 0
-    if not rows:
+    elif not rows:
         print("the zoo is empty; add policies with `mortar-bench train ... --add-to-zoo`")
-        return 0
-    fmt = lambda v: "–" if v is None else f"{v:.2f}"  # noqa: E731
-    if args.markdown:
-        print("| backend | task | algo | steps | wall time | standard | strict | note |")
-        print("|---|---|---|---|---|---|---|---|")
-        for r in rows:
-            steps = f"{r['timesteps']:,}" + (" (early stop)" if r.get("stopped_early") else "")
-            if r.get("resumed_at"):
-                steps += " (resumed at " + ", ".join(f"{t:,}" for t in r["resumed_at"]) + ")"
-            print(f"| {r['backend']} | {r['task']} | {r['algo']} | {steps} | {r['wall_seconds'] / 60:.1f} min | "
-                  f"{fmt(r['success_standard'])} | {fmt(r['success_strict'])} | {r['note']} |")
-        return 0
-    print(f"{'backend':<9} {'task':<13} {'algo':<5} {'steps':>9} {'minutes':>7} {'standard':>8} {'strict':>6}  note")
-    for r in rows:
-        print(f"{r['backend']:<9} {r['task']:<13} {r['algo']:<5} {r['timesteps']:>9} {r['wall_seconds'] / 60:7.1f} "
-              f"{fmt(r['success_standard']):>8} {fmt(r['success_strict']):>6}  {r['note']}")
+    else:
+        print(zoo_table(rows, markdown=args.markdown), end="")
     return 0
 
 

@@ -172,3 +172,39 @@ def add_to_zoo(run: dict[str, Any], backend: str, task: str, algo: str, evaluati
     rows.sort(key=lambda r: (r["backend"], r["task"], r["algo"]))
     write_atomic(MANIFEST, json.dumps(rows, indent=1) + "\n")
     return row
+
+
+def train_for_zoo(backend: str, task: str, algo: str, steps: int | None, seed: int, envs: int | None, resume: bool,
+                  run_dir: str | None, add: bool, note: str, progress: bool = False) -> dict[str, Any]:
+    """``mortar-bench train``: train (checkpointed, resumable), evaluate the result on the
+    zoo's episodes, and add it to the zoo and its manifest if ``add``."""
+    from mortar_bench.policies.train import train
+
+    run = train(backend, task, algo, steps, seed, envs, resume, run_dir=run_dir, progress=progress)
+    policy = load_trusted_policy(run["policy"], algo)  # written by this very run
+    evaluation = evaluate_for_zoo(backend, task, policy, progress=progress)
+    report = {**{k: v for k, v in run.items() if k != "hyperparameters"},
+              **{k: v for k, v in evaluation.items() if k != "eval_robustness"}}
+    if add:
+        add_to_zoo(run, backend, task, algo, evaluation, note)
+        report["added_to_zoo"] = True
+    return report
+
+
+def zoo_table(rows: list[dict[str, Any]], markdown: bool = False) -> str:
+    """The manifest as the README's Markdown table, or as aligned text for a terminal."""
+    fmt = lambda v: "–" if v is None else f"{v:.2f}"  # noqa: E731
+    if markdown:
+        lines = ["| backend | task | algo | steps | wall time | standard | strict | note |", "|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            steps = f"{r['timesteps']:,}" + (" (early stop)" if r.get("stopped_early") else "")
+            if r.get("resumed_at"):
+                steps += " (resumed at " + ", ".join(f"{t:,}" for t in r["resumed_at"]) + ")"
+            lines.append(f"| {r['backend']} | {r['task']} | {r['algo']} | {steps} | {r['wall_seconds'] / 60:.1f} min | "
+                         f"{fmt(r['success_standard'])} | {fmt(r['success_strict'])} | {r['note']} |")
+        return "\n".join(lines) + "\n"
+    lines = [f"{'backend':<9} {'task':<13} {'algo':<5} {'steps':>9} {'minutes':>7} {'standard':>8} {'strict':>6}  note"]
+    for r in rows:
+        lines.append(f"{r['backend']:<9} {r['task']:<13} {r['algo']:<5} {r['timesteps']:>9} {r['wall_seconds'] / 60:7.1f} "
+                     f"{fmt(r['success_standard']):>8} {fmt(r['success_strict']):>6}  {r['note']}")
+    return "\n".join(lines) + "\n"

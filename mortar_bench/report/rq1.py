@@ -1,10 +1,9 @@
-"""RQ1 table (predictor quality) from the JSON that ``collect --json`` and ``fit --json`` print."""
+"""RQ1 table (predictor quality) from the JSON that ``collect --json`` and ``fit --json`` print;
+the runner that makes those files is :mod:`mortar_bench.harness.rq1`."""
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from mortar_bench.io import read_json, write_atomic
 from mortar_bench.tasks import TASKS
@@ -28,52 +27,6 @@ def fit_summary(trained, path: Path) -> dict[str, Any]:
 
 def stem(backend: str, task: str, policy: str) -> str:
     return f"{backend}_{task}" if policy == "scripted" else f"{backend}_{task}_{policy.replace(':', '-')}"
-
-
-def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], trajectories: int, jobs: int,
-            folder: Path, datasets: Path = Path(".cache/datasets"), predictors: Path = Path(".cache/predictors"),
-            force: bool = False, progress: bool = False) -> list[str]:
-    """``collect --noise auto`` and ``fit`` for every task x policy, one JSON pair per cell.
-
-    A cell whose two JSON files exist is skipped unless ``force`` (an interrupted grid resumes
-    where it stopped) or unless they came from a zoo policy that has since been re-trained. A
-    zoo policy the zoo does not have is skipped with a message: the grid uses zoo policies
-    *where they exist*. Returns the stems written.
-    """
-    from mortar_bench.mortar import LabelBalanceError, fit
-    from mortar_bench.mortar.collect import collect
-    from mortar_bench.policies.zoo import PolicyFileError, policy_id
-
-    written = []
-    for task in tasks:
-        for policy in policies:
-            name = stem(backend, task, policy)
-            collected, fitted = folder / f"{name}_collect.json", folder / f"{name}_fit.json"
-            try:
-                current = policy_id(backend, task, policy)
-            except PolicyFileError as err:
-                print(f"rq1: skipping {name}: {err}", file=sys.stderr)
-                continue
-            if not force and fitted.exists() and collected.exists() and \
-                    read_result(collected, "collect").get("policy_id") in (None, current):
-                print(f"rq1: {name} done already (--force to redo)", file=sys.stderr)
-                continue
-            print(f"rq1: {name}: collecting {trajectories} trajectories", file=sys.stderr)
-            dataset = collect(backend, task, policy, trajectories, "auto", jobs=jobs, progress=progress)
-            path = dataset.save(datasets / f"{backend}_{task}_{policy.replace(':', '-')}.npz")
-            write_atomic(collected, json.dumps(collection_summary(dataset, path)))
-            specs = {}
-            for spec in dataset.scores:
-                try:
-                    trained = fit(dataset, spec, progress=progress)
-                except LabelBalanceError as err:  # a degenerate cell is a finding, not a crash
-                    print(f"rq1: {name} {spec}: skipped: {err}", file=sys.stderr)
-                    specs[spec] = {"skipped": str(err)}
-                    continue
-                specs[spec] = fit_summary(trained, trained.save(predictors / f"{path.stem}_{spec}.pt"))
-            write_atomic(fitted, json.dumps({"dataset": str(path), "specs": specs}))
-            written.append(name)
-    return written
 
 
 def read_result(path: Path, kind: str) -> dict[str, Any]:

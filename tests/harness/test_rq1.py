@@ -5,7 +5,7 @@ import pytest
 
 from mortar_bench.mortar import fit
 from mortar_bench.policies import zoo
-from mortar_bench.report.rq1 import run_rq1
+from mortar_bench.harness.rq1 import run_rq1
 from tests.mortar.synthetic import synthetic_dataset
 
 
