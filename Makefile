@@ -16,7 +16,7 @@ $(BIN)/mortar-bench: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mortar-bench needs Python 3.11 (set PYTHON=...)"; exit 2; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet $(PIP_INSTALL_ARGS) -e ".[all,dev]"
+	$(BIN)/pip install --quiet $(PIP_INSTALL_ARGS) -e ".[all,ray,dev]"
 	@touch $@
 
 setup: $(BIN)/mortar-bench

@@ -69,6 +69,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from mortar_bench.harness.sweep import EXECUTORS, sweep
+    from mortar_bench.tasks import TASKS
+
+    if args.executor not in EXECUTORS:
+        raise UsageError(f"unknown executor {args.executor!r}; choose one of: {', '.join(EXECUTORS)}")
+    args.tasks = list(TASKS) if args.tasks == ["all"] else args.tasks
+    args.policies = [p if p == "scripted" or p.startswith("zoo:") else f"zoo:{p}" for p in args.algos]
+    configs = cell_configs(args)
+    summary = sweep(configs, Path(args.out), args.executor, args.jobs, args.address, fresh=args.fresh,
+                    progress=sys.stderr.isatty())
+    if args.json:
+        print(json.dumps({"cells": len(configs), **summary.as_dict()}))
+    else:
+        print(f"{len(configs)} cells: {len(summary.done)} run, {len(summary.skipped)} finished before, "
+              f"{len(summary.failed)} failed, {len(summary.lost)} lost, {summary.seconds / 60:.1f} min")
+        for cell_id, reason in summary.failed.items():
+            print(f"  failed {cell_id}: {reason}")
+        if summary.lost:
+            print(f"  {len(summary.lost)} cells lost with their worker; rerun the same command to finish them")
+    return 1 if summary.failed or summary.lost else 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from mortar_bench.report.harness import write_report
 
@@ -112,6 +135,19 @@ def register(sub) -> None:
                                                    "(default: none, the paper's RQ2)")
     add_cell_arguments(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("sweep", help="many cells on a local process pool or a Ray cluster (resumable)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--backends", type=csv_list, default=["mujoco", "pybullet"], help="comma-separated (default: mujoco,pybullet)")
+    p.add_argument("--tasks", type=csv_list, default=["all"], help="comma-separated tasks, or all (default: all)")
+    p.add_argument("--algos", type=csv_list, default=["ppo", "trpo"],
+                   help="comma-separated zoo algorithms (ppo, trpo) or scripted (default: ppo,trpo)")
+    p.add_argument("--faults", type=csv_list, default=["none"], help=f"comma-separated faults: {', '.join(FAULTS)} "
+                                                                     "(default: none)")
+    p.add_argument("--executor", default="local", help="local (a process pool) or ray (default: local)")
+    p.add_argument("--address", default=None, help="Ray cluster address, e.g. auto (default: start a local Ray)")
+    add_cell_arguments(p)
+    p.set_defaults(func=cmd_sweep, seeds=3)
 
     p = sub.add_parser("report", help="results/REPORT.md and its plots from cell files")
     p.add_argument("folder", nargs="?", default=DEFAULT_CELLS, help=f"folder of cell files (default: {DEFAULT_CELLS})")

@@ -9,6 +9,7 @@ cache, so cells that share them (the two specs of a task, other methods) reuse t
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from functools import partial
 from pathlib import Path
@@ -118,12 +119,30 @@ def dataset_for(config: CellConfig, profile: Profile, sigma: float, cache: Cache
                      lambda d, p: d.save(p), Dataset.load, ".npz")
 
 
+@contextmanager
+def one_thread():
+    """Fits on one thread: a reduction's order, and so the last bits of a fitted weight,
+    depends on the thread count, which differs between a process pool (torch's default)
+    and a Ray worker (OMP_NUM_THREADS=1); pinning it makes both give the same models."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with threadpool_limits(1):
+            yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 def predictor_for(config: CellConfig, profile: Profile, dataset, dataset_path: Path, cache: Cache, progress: bool):
     from mortar_bench.mortar.predictor import LabelBalanceError, TrainedPredictor, fit
 
     def make():
         try:
-            return fit(dataset, config.spec, seed=config.seed, max_epochs=profile.max_epochs, progress=progress)
+            with one_thread():
+                return fit(dataset, config.spec, seed=config.seed, max_epochs=profile.max_epochs, progress=progress)
         except LabelBalanceError as err:
             raise CellError(f"predictor: {err}") from None
 
@@ -133,12 +152,19 @@ def predictor_for(config: CellConfig, profile: Profile, dataset, dataset_path: P
 
 
 def safety_layer_for(config: CellConfig, profile: Profile, dataset, dataset_path: Path, cache: Cache):
-    from mortar_bench.baselines.safeexp import SafetyLayer, fit_safety_layer
+    from mortar_bench.baselines.safeexp import SafetyLayer
 
     return cache.get("safety_layer", {"dataset": dataset_path.name, "spec": config.spec, "seed": config.seed,
                                       "max_epochs": profile.max_epochs},
-                     lambda: fit_safety_layer(dataset, config.spec, seed=config.seed, max_epochs=profile.max_epochs),
+                     lambda: _fit_layer(dataset, config.spec, config.seed, profile.max_epochs),
                      lambda s, p: s.save(p), SafetyLayer.load, ".pt")
+
+
+def _fit_layer(dataset, spec: str, seed: int, max_epochs: int):
+    from mortar_bench.baselines.safeexp import fit_safety_layer
+
+    with one_thread():
+        return fit_safety_layer(dataset, spec, seed=seed, max_epochs=max_epochs)
 
 
 # -- evaluation episodes --------------------------------------------------------------------
@@ -297,6 +323,36 @@ def run_cell(config: CellConfig, cache: Cache | None = None, jobs: int = 1, prog
         return CellResult(config, "failed", str(err), seconds=time.perf_counter() - start)
 
 
+def original_episodes(config: CellConfig, profile: Profile, fault: Fault, cache: Cache, jobs: int,
+                      progress: bool) -> list[dict]:
+    """The original policy's episodes under ``fault``: they depend on neither the spec nor
+    the models, so every cell of the same policy, seed and fault shares them."""
+    seeds = eval_seeds(config.seed, profile.episodes)
+    job = _Evaluation(config.backend, config.task, config.policy, fault, None, None)
+    return cache.get("episodes", {**_policy_fields(config), "fault": fault.label(), "seeds": [seeds[0], len(seeds)]},
+                     lambda: _evaluate(job, [("none", s) for s in seeds], jobs, progress, f"{_desc(config)} none"),
+                     _save_rows, _load_rows, ".npz")[0]
+
+
+def _desc(config: CellConfig) -> str:
+    return f"{config.task}@{config.backend} {config.policy} {config.spec}"
+
+
+def prepare(config: CellConfig, cache: Cache, stage: str, jobs: int = 1, progress: bool = False) -> None:
+    """Make what many cells share ahead of them, so parallel cells do not make it twice:
+    ``noise`` (per policy), then ``data`` (its dataset and original episodes per seed and
+    fault). A failure here is left for the cell itself to record."""
+    profile = get_profile(config.profile)
+    try:
+        noise = noise_level(config, profile, cache, jobs, progress)
+        if stage == "data":
+            dataset_for(config, profile, float(noise["sigma"]), cache, jobs, progress)
+            fault = Fault.parse(config.fault).with_defaults(sigma=float(noise["sigma"]))
+            original_episodes(config, profile, fault, cache, jobs, progress)
+    except CellError:
+        pass
+
+
 def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress: bool, start: float) -> CellResult:
     noise = noise_level(config, profile, cache, jobs, progress)
     sigma = float(noise["sigma"])
@@ -311,12 +367,8 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     seeds = eval_seeds(config.seed, profile.episodes)
     job = _Evaluation(config.backend, config.task, config.policy, fault,
                       str(predictor_path) if predictor_path else None, str(layer_path) if layer_path else None)
-    original_job = _Evaluation(config.backend, config.task, config.policy, fault, None, None)
-    desc = f"{config.task}@{config.backend} {config.policy} {config.spec}"
-    # the original policy's episodes do not depend on the spec or the models: cached per fault
-    original = cache.get("episodes", {**_policy_fields(config), "fault": fault.label(), "seeds": [seeds[0], len(seeds)]},
-                         lambda: _evaluate(original_job, [("none", s) for s in seeds], jobs, progress, f"{desc} none"),
-                         _save_rows, _load_rows, ".npz")[0]
+    original = original_episodes(config, profile, fault, cache, jobs, progress)
+    desc = _desc(config)
     others = [m for m in config.methods if m != "none"]
     rows = _evaluate(job, [(m, s) for m in others for s in seeds], jobs, progress, f"{desc} {'/'.join(others)}")
     by_method = {"none": original, **{m: [r for r in rows if r["method"] == m] for m in others}}
@@ -327,7 +379,6 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
         "dataset_trajectories": dataset.n_trajectories, "dataset_dropped_sim_errors": dataset.meta.get("dropped_sim_errors", 0),
         "dataset_success_rate": float(np.mean(dataset.scores[config.spec] > 0)),
         "policy_id": dataset.meta.get("policy_id"), "eval_seeds": [seeds[0], seeds[-1]],
-        "cache_made": list(cache.made),
     }
     if predictor is not None:
         meta = predictor.meta

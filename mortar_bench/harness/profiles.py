@@ -1,4 +1,4 @@
-"""How big a cell is. ``quick`` is the README's main command (one backend × task on 2 cores
+"""How big a cell is. ``smoke`` runs the pipeline end to end in seconds; ``quick`` is the README's main command (one backend × task on 2 cores
 in minutes, including collection and fitting); ``standard`` is the committed grid's size;
 ``paper`` is the paper's data scale (5000 noisy trajectories per task and policy, §4.2)
 with 200 evaluation episodes, as the paper does not say how many it ran."""
@@ -22,6 +22,8 @@ class Profile:
 
 
 PROFILES: dict[str, Profile] = {p.name: p for p in (
+    # checks the whole pipeline in seconds (tests, CI, a new backend); its numbers mean nothing
+    Profile("smoke", trajectories=24, pilot=10, episodes=8, max_epochs=5),
     Profile("quick", trajectories=200, pilot=30, episodes=100, max_epochs=100),
     Profile("standard", trajectories=600, pilot=100, episodes=100, max_epochs=200),
     Profile("paper", trajectories=5000, pilot=100, episodes=200, max_epochs=200),

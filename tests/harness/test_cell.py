@@ -11,12 +11,7 @@ from mortar_bench.harness import Cache, CellConfig, profiles, run_cell
 from mortar_bench.harness.results import finished, read_cell, write_cell
 from mortar_bench.report.cells import comparison_table, pooled
 
-TINY = profiles.Profile("tiny", trajectories=24, pilot=10, episodes=8, max_epochs=5)
-
-
-@pytest.fixture(autouse=True)
-def tiny_profile(monkeypatch):
-    monkeypatch.setitem(profiles.PROFILES, "tiny", TINY)
+TINY = profiles.PROFILES["smoke"]
 
 
 @pytest.fixture(scope="module")
@@ -26,16 +21,13 @@ def cache_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def cells(cache_dir, tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setitem(profiles.PROFILES, "tiny", TINY)
     out = tmp_path_factory.mktemp("cells")
     results = []
     for spec in ("standard", "strict"):
-        config = CellConfig("mujoco", "point_reach", "scripted", spec, methods=("none", "safeexp", "mortar"), profile="tiny")
+        config = CellConfig("mujoco", "point_reach", "scripted", spec, methods=("none", "safeexp", "mortar"), profile="smoke")
         cache = Cache(cache_dir)
         result = run_cell(config, cache)
         results.append((result, cache.made, read_cell(write_cell(out, result))))
-    mp.undo()
     return results, out
 
 
@@ -100,7 +92,7 @@ def test_finished_cells_are_skipped_and_a_degenerate_one_is_recorded_as_failed(c
     from mortar_bench.harness import cell as cell_module
 
     _, out = cells
-    config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "safeexp", "mortar"), profile="tiny")
+    config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "safeexp", "mortar"), profile="smoke")
     assert finished(out, config) is not None
     assert finished(out, CellConfig(**{**config.__dict__, "methods": ("none", "nm3")})) is None  # a method it lacks
     monkeypatch.setattr(cell_module, "run_cell", None)  # any attempt to run would fail
@@ -108,10 +100,9 @@ def test_finished_cells_are_skipped_and_a_degenerate_one_is_recorded_as_failed(c
     again = commands.run_configs([config], out, jobs=1, fresh=False, progress=False)
     assert again[0]["cell_id"] == config.cell_id
     monkeypatch.undo()
-    monkeypatch.setitem(profiles.PROFILES, "tiny", TINY)
     # σ = 0: the scripted controller always succeeds, nothing separates safe from unsafe
     monkeypatch.setattr("mortar_bench.mortar.collect.find_noise", lambda *a, **k: (0.0, []))
     failed = run_cell(CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "mortar"),
-                                 profile="tiny"), Cache(tmp_path / "other"))
+                                 profile="smoke"), Cache(tmp_path / "other"))
     assert failed.status == "failed" and "every training trajectory satisfies" in failed.reason
     assert json.loads(json.dumps(failed.to_json()))["reason"] == failed.reason

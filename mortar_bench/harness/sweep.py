@@ -1,0 +1,224 @@
+"""Sweeps: many cells on a local process pool or on a Ray cluster, resumable.
+
+A sweep runs in three waves so that parallel cells never make the same artefact twice:
+noise levels (one per policy), then datasets and the original policy's episodes (one per
+policy, seed and fault), then the cells, one per worker. Workers return each cell's result
+and the driver writes it atomically, so an interrupted sweep (Ctrl-C, a killed worker, a
+lost Ray node) keeps every finished cell and leaves no half-written file; rerunning it
+runs only the cells that are missing or failed. A cell that fails inside (a simulator
+error, a degenerate dataset, a bug) is recorded as failed with its reason and does not
+stop the others. The cache folder must be shared by the workers for the waves to help;
+on a cluster without a shared disk each node makes what it lacks, which gives the same
+results, only slower."""
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+from tqdm import tqdm
+
+from mortar_bench.harness.cache import DEFAULT_DIR, Cache
+from mortar_bench.harness.cell import CellConfig, CellResult, prepare, run_cell
+from mortar_bench.harness.results import finished, write_cell
+
+EXECUTORS = ("local", "ray")
+
+
+@dataclass
+class SweepSummary:
+    done: list[str] = field(default_factory=list)  # finished by this sweep
+    skipped: list[str] = field(default_factory=list)  # finished before it
+    failed: dict[str, str] = field(default_factory=dict)  # recorded as failed, with the reason
+    lost: list[str] = field(default_factory=list)  # a worker or node died: not recorded, rerun to finish
+    seconds: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+# -- what a worker runs (module level: picklable for process pools and Ray) ----------------
+
+def prepare_task(config: dict[str, Any], stage: str, cache_dir: str, fresh: bool) -> None:
+    prepare(_config(config), Cache(cache_dir, fresh), stage)
+
+
+def cell_task(config: dict[str, Any], cache_dir: str) -> dict[str, Any]:
+    """The cell's result as JSON; an unexpected error inside becomes a failed result."""
+    cfg = _config(config)
+    start = time.perf_counter()
+    try:
+        result = run_cell(cfg, Cache(cache_dir))
+    except Exception as err:  # noqa: BLE001 - recorded with its reason; the sweep goes on
+        last = traceback.format_exception_only(type(err), err)[-1].strip()
+        result = CellResult(cfg, "failed", f"{type(err).__name__} in the cell: {last}",
+                            seconds=time.perf_counter() - start)
+    return result.to_json()
+
+
+def _config(data: dict[str, Any]) -> CellConfig:
+    return CellConfig(**{**data, "methods": tuple(data["methods"])})
+
+
+def _waves(configs: Sequence[CellConfig]) -> list[tuple[str, list[CellConfig]]]:
+    """One representative config per noise level, then per dataset and original episodes."""
+    noise, data = {}, {}
+    for c in configs:
+        noise.setdefault((c.backend, c.task, c.policy, c.profile), c)
+        data.setdefault((c.backend, c.task, c.policy, c.profile, c.seed, c.fault), c)
+    return [("noise", list(noise.values())), ("data", list(data.values()))]
+
+
+# -- executors -------------------------------------------------------------------------------
+
+Submit = Callable[[Callable, tuple], Any]
+
+
+class LocalExecutor:
+    """A process pool over the cores (forkserver); no pool at all for one worker."""
+
+    lost_errors: tuple[type[BaseException], ...]
+
+    def __init__(self, workers: int) -> None:
+        from concurrent.futures.process import BrokenProcessPool
+
+        self.workers = workers
+        self.lost_errors = (BrokenProcessPool,)
+        self.pool = None
+        if workers > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            from mortar_bench.parallel import pool_context
+
+            self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=pool_context())
+
+    def map_unordered(self, fn: Callable, args: list[tuple]) -> Iterable[tuple[int, Any, BaseException | None]]:
+        """(index, result, error) in completion order."""
+        if self.pool is None:
+            for i, a in enumerate(args):
+                try:
+                    yield i, fn(*a), None
+                except Exception as err:  # noqa: BLE001
+                    yield i, None, err
+            return
+        from concurrent.futures import as_completed
+
+        futures = {self.pool.submit(fn, *a): i for i, a in enumerate(args)}
+        for future in as_completed(futures):
+            err = future.exception()
+            yield futures[future], None if err else future.result(), err
+
+    def close(self, wait: bool = True) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=wait, cancel_futures=True)
+
+
+class RayExecutor:
+    """``@ray.remote`` tasks on an existing cluster (``address``: ``auto``, ``ray://...``,
+    or None for a local one), drained with ``ray.wait`` in completion order."""
+
+    def __init__(self, address: str | None, workers: int | None = None) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise RuntimeError("the ray executor needs Ray: pip install 'mortar-bench[ray]'") from None
+        from ray.exceptions import NodeDiedError, WorkerCrashedError
+
+        self.ray = ray
+        self.lost_errors = (WorkerCrashedError, NodeDiedError)
+        self.started = not ray.is_initialized()
+        if self.started:
+            kwargs = {"include_dashboard": False, "log_to_driver": False}
+            if address is None and workers:
+                kwargs["num_cpus"] = workers
+            ray.init(address=address, **kwargs)
+        self.remote = {}
+
+    def map_unordered(self, fn: Callable, args: list[tuple]) -> Iterable[tuple[int, Any, BaseException | None]]:
+        ray = self.ray
+        remote = self.remote.setdefault(fn, ray.remote(num_cpus=1, max_retries=0)(fn))
+        refs = {remote.remote(*a): i for i, a in enumerate(args)}
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                try:
+                    yield refs[ref], ray.get(ref), None
+                except Exception as err:  # noqa: BLE001
+                    cause = getattr(err, "cause", None)
+                    yield refs[ref], None, cause if isinstance(cause, Exception) else err
+
+    def close(self, wait: bool = True) -> None:
+        if self.started:
+            self.ray.shutdown()
+
+
+def make_executor(kind: str, workers: int, address: str | None):
+    if kind == "local":
+        return LocalExecutor(workers)
+    if kind == "ray":
+        return RayExecutor(address, workers)
+    raise ValueError(f"unknown executor {kind!r}; choose one of: {', '.join(EXECUTORS)}")
+
+
+# -- the sweep -------------------------------------------------------------------------------
+
+def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local", workers: int = 1,
+          address: str | None = None, cache_dir: str | Path = DEFAULT_DIR, fresh: bool = False,
+          progress: bool = False) -> SweepSummary:
+    out, summary, start = Path(out), SweepSummary(), time.perf_counter()
+    for config in configs:
+        config.validate()
+    todo = []
+    for config in configs:
+        if not fresh and finished(out, config) is not None:
+            summary.skipped.append(config.cell_id)
+        else:
+            todo.append(config)
+    if not todo:
+        summary.seconds = time.perf_counter() - start
+        return summary
+    pool = make_executor(executor, workers, address)
+    try:
+        for stage, group in _waves(todo):
+            args = [(asdict(c) | {"methods": list(c.methods)}, stage, str(cache_dir), fresh) for c in group]
+            for _ in tqdm(pool.map_unordered(prepare_task, args), total=len(args), desc=f"sweep: {stage}",
+                          unit="job", disable=not progress, leave=False):
+                pass
+        args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir)) for c in todo]
+        bar = tqdm(total=len(todo), desc="sweep: cells", unit="cell", disable=not progress)
+        for i, result, err in pool.map_unordered(cell_task, args):
+            config = todo[i]
+            if err is not None and isinstance(err, pool.lost_errors):
+                summary.lost.append(config.cell_id)
+            elif err is not None:  # the task itself could not run: recorded, the sweep goes on
+                last = traceback.format_exception_only(type(err), err)[-1].strip()
+                failed = CellResult(config, "failed", f"{type(err).__name__} in the worker: {last}")
+                write_cell(out, failed)
+                summary.failed[config.cell_id] = failed.reason
+            else:
+                _write_json(out, config, result)
+                if result["status"] == "done":
+                    summary.done.append(config.cell_id)
+                else:
+                    summary.failed[config.cell_id] = result["reason"]
+            bar.update(1)
+        bar.close()
+    except KeyboardInterrupt:
+        pool.close(wait=False)  # the finished cells are on disk; running ones are abandoned
+        raise
+    else:
+        pool.close()
+    summary.seconds = time.perf_counter() - start
+    return summary
+
+
+def _write_json(out: Path, config: CellConfig, result: dict[str, Any]) -> Path:
+    import json
+
+    from mortar_bench.harness.results import cell_path
+    from mortar_bench.io import write_atomic
+
+    return write_atomic(cell_path(out, config), json.dumps(result) + "\n")

@@ -1,0 +1,105 @@
+"""Sweeps: the same cells give the same files from the local pool and from Ray (timings
+aside); finished cells are skipped, failed ones recorded with their reason and rerun, and a
+lost worker leaves nothing behind for its cell."""
+import json
+
+import pytest
+
+from mortar_bench.harness import CellConfig
+from mortar_bench.harness import sweep as sweep_module
+from mortar_bench.harness.sweep import SweepSummary, sweep
+
+CONFIGS = [CellConfig("mujoco", "point_reach", "scripted", spec, methods=("none", "safeexp", "mortar"), profile="smoke")
+           for spec in ("standard", "strict")]
+TIMINGS = {"seconds", "machine", "policy_time", "repair_time", "step_time"}
+
+
+def without_timings(value):
+    if isinstance(value, dict):
+        return {k: without_timings(v) for k, v in value.items() if k not in TIMINGS}
+    if isinstance(value, list):
+        return [without_timings(v) for v in value]
+    return value
+
+
+def cell_files(folder):
+    return {p.name: without_timings(json.loads(p.read_text())) for p in sorted(folder.glob("*.json"))}
+
+
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory):
+    out, cache = tmp_path_factory.mktemp("local"), tmp_path_factory.mktemp("local_cache")
+    summary = sweep(CONFIGS, out, "local", workers=2, cache_dir=cache)
+    return out, cache, summary
+
+
+def test_local_pool_runs_every_cell_then_skips_them(local_run):
+    out, cache, summary = local_run
+    assert sorted(summary.done) == sorted(c.cell_id for c in CONFIGS) and not summary.failed
+    again = sweep(CONFIGS, out, "local", workers=2, cache_dir=cache)
+    assert sorted(again.skipped) == sorted(summary.done) and not again.done
+
+
+def test_ray_gives_the_same_cell_files_as_the_local_pool(local_run, tmp_path):
+    ray = pytest.importorskip("ray")
+    out, _, _ = local_run
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        summary = sweep(CONFIGS, tmp_path / "ray", "ray", workers=2, cache_dir=tmp_path / "ray_cache")
+    finally:
+        ray.shutdown()
+    assert sorted(summary.done) == sorted(c.cell_id for c in CONFIGS)
+    local, remote = cell_files(out), cell_files(tmp_path / "ray")
+    assert local.keys() == remote.keys()
+    for name in local:  # as JSON text, so that a NaN metric equals itself
+        assert json.dumps(remote[name], sort_keys=True) == json.dumps(local[name], sort_keys=True), name
+
+
+def test_a_failing_cell_is_recorded_and_rerun_the_others_go_on(tmp_path, monkeypatch):
+    real = sweep_module.run_cell
+
+    def flaky(config, cache):
+        if config.spec == "strict":
+            raise RuntimeError("simulated simulator crash")
+        return real(config, cache)
+
+    monkeypatch.setattr(sweep_module, "run_cell", flaky)
+    out = tmp_path / "cells"
+    first = sweep(CONFIGS, out, "local", workers=1, cache_dir=tmp_path / "cache")  # one worker: in this process
+    assert first.done == [CONFIGS[0].cell_id]
+    assert "RuntimeError in the cell: RuntimeError: simulated simulator crash" in first.failed[CONFIGS[1].cell_id]
+    stored = json.loads((out / f"{CONFIGS[1].cell_id}.json").read_text())
+    assert stored["status"] == "failed" and "simulated" in stored["reason"]
+    monkeypatch.setattr(sweep_module, "run_cell", real)
+    second = sweep(CONFIGS, out, "local", workers=1, cache_dir=tmp_path / "cache")
+    assert second.skipped == [CONFIGS[0].cell_id] and second.done == [CONFIGS[1].cell_id]
+
+
+def test_a_lost_worker_leaves_its_cell_unwritten(tmp_path, monkeypatch):
+    class Lost(Exception):
+        pass
+
+    class FakeExecutor:
+        lost_errors = (Lost,)
+
+        def map_unordered(self, fn, args):
+            for i, a in enumerate(args):
+                if fn is sweep_module.prepare_task:
+                    yield i, None, None
+                elif i == 0:
+                    yield i, fn(*a), None
+                else:
+                    yield i, None, Lost("node died")
+
+        def close(self, wait=True):
+            pass
+
+    monkeypatch.setattr(sweep_module, "make_executor", lambda *a: FakeExecutor())
+    out = tmp_path / "cells"
+    summary = sweep(CONFIGS, out, "local", cache_dir=tmp_path / "cache")
+    assert summary.done == [CONFIGS[0].cell_id] and summary.lost == [CONFIGS[1].cell_id]
+    assert [p.name for p in out.iterdir()] == [f"{CONFIGS[0].cell_id}.json"]  # no temporary or partial file
+
+
+def test_summary_round_trips():
+    assert SweepSummary(done=["a"]).as_dict()["done"] == ["a"]
