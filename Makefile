@@ -10,7 +10,7 @@ BIN    := $(VENV)/bin
 
 RQ1_TRAJECTORIES ?= 2000
 
-.PHONY: setup demo test bench report rq1 alpha safeexp clean
+.PHONY: setup demo test bench report rq1 alpha safeexp scaling clean
 
 $(BIN)/mortar-bench: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mortar-bench needs Python 3.11 (set PYTHON=...)"; exit 2; }
@@ -75,6 +75,19 @@ safeexp: setup
 	        && mv $$out.tmp $$out || exit 1; \
 	done
 	$(BIN)/python -m mortar_bench.report.safeexp results/safeexp results/safeexp.md
+
+# Sweep scaling on this machine: the same 4 quick cells (MuJoCo point_reach, zoo PPO, both specs,
+# 2 seeds) with 1 and 2 workers, local pool and Ray, each from an empty cache (results/scaling.json).
+SCALING_DIR ?= .cache/scaling
+scaling: setup
+	@rm -rf $(SCALING_DIR); mkdir -p $(SCALING_DIR)
+	@for executor in local ray; do for jobs in 1 2; do run=$(SCALING_DIR)/$$executor$$jobs; \
+	    start=$$(date +%s.%N); \
+	    $(BIN)/mortar-bench sweep --backends mujoco --tasks point_reach --algos ppo --seeds 2 --profile quick \
+	        --executor $$executor --jobs $$jobs --out $$run/cells --cache $$run/cache --json > $$run.json || exit 1; \
+	    echo "$$executor $$jobs $$(date +%s.%N) $$start" >> $(SCALING_DIR)/times.txt; \
+	done; done
+	$(BIN)/python -m mortar_bench.report.scaling $(SCALING_DIR) results/scaling.json
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .benchmarks

@@ -28,12 +28,13 @@ def cell_configs(args: argparse.Namespace) -> list:
     return configs
 
 
-def run_configs(configs: list, out: Path, jobs: int, fresh: bool, progress: bool) -> list[dict]:
+def run_configs(configs: list, out: Path, jobs: int, fresh: bool, progress: bool,
+                cache_dir: str | Path = ".cache/harness") -> list[dict]:
     """Run what is not finished yet, one cell after another (each cell uses the pool)."""
     from mortar_bench.harness import Cache, run_cell
     from mortar_bench.harness.results import finished, read_cell, write_cell
 
-    cache = Cache(fresh=fresh)
+    cache = Cache(cache_dir, fresh=fresh)
     cells = []
     for config in configs:
         done = None if fresh else finished(out, config)
@@ -51,7 +52,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     args.backends, args.tasks, args.policies, args.faults = [args.backend], [args.task], args.policy, [args.fault]
     configs = cell_configs(args)
     progress = sys.stderr.isatty()
-    cells = run_configs(configs, Path(args.out), args.jobs, args.fresh, progress)
+    cells = run_configs(configs, Path(args.out), args.jobs, args.fresh, progress, args.cache)
     failed = [c for c in cells if c["status"] != "done"]
     groups = pooled(cells)
     if args.json:
@@ -78,8 +79,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     args.tasks = list(TASKS) if args.tasks == ["all"] else args.tasks
     args.policies = [p if p == "scripted" or p.startswith("zoo:") else f"zoo:{p}" for p in args.algos]
     configs = cell_configs(args)
-    summary = sweep(configs, Path(args.out), args.executor, args.jobs, args.address, fresh=args.fresh,
-                    progress=sys.stderr.isatty())
+    summary = sweep(configs, Path(args.out), args.executor, args.jobs, args.address, cache_dir=args.cache,
+                    fresh=args.fresh, progress=sys.stderr.isatty())
     if args.json:
         print(json.dumps({"cells": len(configs), **summary.as_dict()}))
     else:
@@ -117,6 +118,7 @@ def add_cell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="quick", help=f"one of: {', '.join(PROFILES)} (default: quick)")
     p.add_argument("--fresh", action="store_true", help="ignore cached datasets, models and finished cells")
     p.add_argument("--out", default=DEFAULT_CELLS, help=f"folder for the cell files (default: {DEFAULT_CELLS})")
+    p.add_argument("--cache", default=".cache/harness", help="folder of the content-keyed cache (default: .cache/harness)")
     add_jobs(p)
     add_json(p)
     p.epilog = "faults: " + "; ".join(f"{f.name} ({f.description})" for f in FAULTS.values())

@@ -21,6 +21,7 @@ from mortar_bench.harness.cache import Cache, code_digest
 from mortar_bench.harness.faults import Fault
 from mortar_bench.harness.profiles import Profile, get_profile
 from mortar_bench.harness.stats import mcnemar, wilson
+from mortar_bench.mortar.repair import PSI_THRES
 from mortar_bench.parallel import map_chunks
 
 #: seeds: a pipeline seed's dataset, then evaluation, apart from each other and from the
@@ -207,7 +208,7 @@ class _Evaluation:
                 env = self.fault.wrap(RepairWrapper(plant, self._repairer(method, loaded)), "policy")
                 reset_policy(policy, seed)
                 obs, info = env.reset(seed=seed)
-                policy_s, repair_s, step_s, repairs = [], [], [], 0
+                policy_s, repair_s, step_s, repairs, reached, gain = [], [], [], 0, 0, 0.0
                 while True:
                     start = time.perf_counter()
                     action = np.asarray(policy(obs), dtype=np.float64)
@@ -217,11 +218,16 @@ class _Evaluation:
                     policy_s.append(stepped - start)
                     repair_s.append(info["repair"]["seconds"])
                     step_s.append(done - stepped - info["repair"]["seconds"])  # the env's step alone
-                    repairs += bool(info["repair"]["repaired"])
+                    if info["repair"]["repaired"]:
+                        repairs += 1
+                        before, after = info["repair"]["psi_before"], info["repair"]["psi_after"]
+                        reached += after >= PSI_THRES
+                        gain += after - before
                     if terminated or truncated:
                         break
                 rows.append({"method": method, "seed": seed, "robustness": dict(info["robustness"]),
                              "sim_error": info.get("sim_error"), "steps": len(policy_s), "repairs": repairs,
+                             "repairs_reaching_threshold": int(reached), "predicted_gain_sum": float(gain),
                              "policy_seconds": np.asarray(policy_s, np.float32),
                              "repair_seconds": np.asarray(repair_s, np.float32),
                              "step_seconds": np.asarray(step_s, np.float32)})
@@ -232,6 +238,11 @@ class _Evaluation:
 
 def _evaluate(job: _Evaluation, items: list[tuple[str, int]], jobs: int, progress: bool, desc: str) -> list[dict]:
     return map_chunks(job, items, jobs, CHUNK, progress, desc, "ep") if items else []
+
+
+def _share(values: list[float], rows: list[dict]) -> float:
+    repairs = sum(r["repairs"] for r in rows)
+    return float(sum(values) / repairs) if repairs else float("nan")
 
 
 def _time_stats(seconds: np.ndarray) -> dict[str, Any]:
@@ -251,6 +262,10 @@ def _method_result(rows: list[dict], spec: str, baseline: np.ndarray | None) -> 
         "robustness_all_specs": {s: [r["robustness"][s] for r in rows] for s in rows[0]["robustness"]},
         "sim_errors": int(sum(r["sim_error"] is not None for r in rows)),
         "repair_rate": sum(r["repairs"] for r in rows) / steps,
+        # of the repaired steps: the share whose repaired action the model (or SafeExp's
+        # linearisation) predicts safe, and the mean predicted gain of a repair
+        "repairs_reaching_threshold": _share([r.get("repairs_reaching_threshold", 0) for r in rows], rows),
+        "mean_predicted_gain": _share([r.get("predicted_gain_sum", 0.0) for r in rows], rows),
         "policy_time": _time_stats(np.concatenate([r["policy_seconds"] for r in rows])),
         "repair_time": _time_stats(np.concatenate([r["repair_seconds"] for r in rows])),
         "step_time": _time_stats(np.concatenate([r["step_seconds"] for r in rows])),
@@ -382,7 +397,7 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     }
     if predictor is not None:
         meta = predictor.meta
-        pipeline["predictor"] = {"file": predictor_path.name, "test_metrics": meta["test_metrics"],
+        pipeline["predictor"] = {"file": predictor_path.name, "test_metrics": meta["test_metrics"], "rq1": meta.get("rq1"),
                                  "epochs": meta["epochs"], "psi_max": meta["psi_max"], "a_min": meta["a_min"],
                                  "a_max": meta["a_max"]}
     if layer is not None:

@@ -13,6 +13,7 @@ import numpy as np
 
 from mortar_bench.io import InputFileError, read_torch, write_atomic_bytes
 from mortar_bench.mortar.dataset import Dataset
+from mortar_bench.tasks import TASKS, get_task
 
 HIDDEN = (64, 64)
 SPLIT = (0.7, 0.1, 0.2)
@@ -141,28 +142,12 @@ def repair_statistics(dataset: Dataset, spec: str, trajectories: np.ndarray) -> 
     }
 
 
-def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int = 200, patience: int = 10,
-        batch_size: int = 1024, lr: float = 1e-3, progress: bool = False) -> TrainedPredictor:
-    """Train M on the train split with early stopping on validation MSE; report RQ1 metrics
-    on the test split."""
+def _train(x_all: np.ndarray, y_all: np.ndarray, tr: np.ndarray, va: np.ndarray, seed: int, max_epochs: int,
+           patience: int, batch_size: int, lr: float, progress: bool, desc: str):
+    """An MLP on rows ``tr`` of (x, y), MSE in standardised units, early stopping on ``va``."""
     torch = _torch()
     from tqdm import tqdm
 
-    train_t, val_t, test_t = split_trajectories(dataset.n_trajectories, seed)
-    scores = dataset.scores[spec]
-    train_scores = scores[train_t]
-    if np.all(train_scores > 0):
-        raise LabelBalanceError(f"every training trajectory satisfies the {spec} spec: raise the noise (--noise)")
-    if np.all(train_scores <= 0):
-        raise LabelBalanceError(f"no training trajectory satisfies the {spec} spec: lower the noise (--noise)")
-
-    x_all = np.concatenate([dataset.obs, dataset.act], axis=1).astype(np.float32)
-    y_all = dataset.labels(spec).astype(np.float32)
-
-    def rows(trajs: np.ndarray) -> np.ndarray:
-        return np.flatnonzero(np.isin(dataset.traj, trajs))
-
-    tr, va, te = rows(train_t), rows(val_t), rows(test_t)
     torch.manual_seed(seed)
     model = build_network(x_all.shape[1])
     x_tr = torch.from_numpy(x_all[tr])
@@ -176,7 +161,7 @@ def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int
     out_std = model.out_std.item()
     best, best_state, stale, epochs = float("inf"), None, 0, 0
     generator = torch.Generator().manual_seed(seed)
-    for epoch in tqdm(range(max_epochs), desc=f"fit {spec}", unit="epoch", disable=not progress, leave=False):
+    for epoch in tqdm(range(max_epochs), desc=desc, unit="epoch", disable=not progress, leave=False):
         model.train()
         for idx in torch.randperm(len(tr), generator=generator).split(batch_size):
             optimiser.zero_grad()
@@ -196,9 +181,41 @@ def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int
                 break
     model.load_state_dict(best_state)
     model.eval()
+    return model, best, epochs
+
+
+def _predict(model, x: np.ndarray) -> np.ndarray:
+    torch = _torch()
     with torch.no_grad():
-        predicted = model(torch.from_numpy(x_all[te])).numpy().astype(np.float64)
-    metrics = rq1_metrics(y_all[te].astype(np.float64), predicted)
+        return model(torch.from_numpy(x)).numpy().astype(np.float64)
+
+
+def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int = 200, patience: int = 10,
+        batch_size: int = 1024, lr: float = 1e-3, progress: bool = False, diagnostics: bool = True) -> TrainedPredictor:
+    """Train M on the train split with early stopping on validation MSE; report RQ1 metrics
+    on the test split, and with ``diagnostics`` (for datasets of the suite's tasks) the
+    trivial baselines, a state-only model and the undecided pairs beside them
+    (:mod:`mortar_bench.mortar.diagnostics`)."""
+    train_t, val_t, test_t = split_trajectories(dataset.n_trajectories, seed)
+    scores = dataset.scores[spec]
+    train_scores = scores[train_t]
+    if np.all(train_scores > 0):
+        raise LabelBalanceError(f"every training trajectory satisfies the {spec} spec: raise the noise (--noise)")
+    if np.all(train_scores <= 0):
+        raise LabelBalanceError(f"no training trajectory satisfies the {spec} spec: lower the noise (--noise)")
+
+    x_all = np.concatenate([dataset.obs, dataset.act], axis=1).astype(np.float32)
+    y_all = dataset.labels(spec).astype(np.float32)
+
+    def rows(trajs: np.ndarray) -> np.ndarray:
+        return np.flatnonzero(np.isin(dataset.traj, trajs))
+
+    tr, va, te = rows(train_t), rows(val_t), rows(test_t)
+    settings = (seed, max_epochs, patience, batch_size, lr, progress)
+    model, best, epochs = _train(x_all, y_all, tr, va, *settings, desc=f"fit {spec}")
+    predicted = _predict(model, x_all[te])
+    y_te = y_all[te].astype(np.float64)
+    metrics = rq1_metrics(y_te, predicted)
     meta = {
         "spec": spec, "task": dataset.meta.get("task"), "backend": dataset.meta.get("backend"),
         "policy": dataset.meta.get("policy"), "policy_id": dataset.meta.get("policy_id"),
@@ -207,7 +224,32 @@ def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int
         "split_trajectories": [len(train_t), len(val_t), len(test_t)], "test_metrics": metrics,
         **repair_statistics(dataset, spec, train_t),
     }
-    return TrainedPredictor(model, meta)
+    trained = TrainedPredictor(model, meta)
+    if diagnostics and dataset.meta.get("task") in TASKS:
+        obs_dim = int(dataset.obs.shape[1])
+        state_model = _train(np.ascontiguousarray(x_all[:, :obs_dim]), y_all, tr, va, *settings, desc=f"fit {spec} M(s)")[0]
+        state_only = _predict(state_model, np.ascontiguousarray(x_all[te, :obs_dim]))
+        meta["rq1"] = rq1_diagnostics(get_task(dataset.meta["task"]), spec, dataset.obs[te], dataset.act[te], y_te,
+                                      predicted, state_only, float(np.mean(y_all[tr] <= 0)), trained.fast())
+    return trained
+
+
+def rq1_diagnostics(task, spec: str, obs: np.ndarray, act: np.ndarray, score: np.ndarray, model: np.ndarray,
+                    state_only: np.ndarray, train_unsafe_fraction: float, fast: "FastPredictor") -> dict[str, Any]:
+    """Every predictor's metrics on all test pairs and on the undecided ones, side by side."""
+    from mortar_bench.mortar.diagnostics import (baseline_scores, bim_step_sensitivity, decided, degenerate)
+    from mortar_bench.mortar.repair import EPSILON
+
+    predictors = {"model": model, "state_only": state_only, **baseline_scores(task, spec, obs, train_unsafe_fraction)}
+    undecided = ~decided(task, spec, obs)
+    return {
+        "all": {name: rq1_metrics(score, values) for name, values in predictors.items()},
+        "undecided": ({name: rq1_metrics(score[undecided], values[undecided]) for name, values in predictors.items()}
+                      if undecided.any() else {}),
+        "undecided_fraction": float(undecided.mean()),
+        "degenerate": degenerate(score <= 0),
+        "bim_step": bim_step_sensitivity(fast, obs, act, EPSILON),
+    }
 
 
 class FastPredictor:

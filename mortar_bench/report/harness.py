@@ -10,8 +10,8 @@ import numpy as np
 from mortar_bench.harness.results import read_cells, write_csv
 from mortar_bench.harness.stats import aggregate, probability_of_improvement
 from mortar_bench.io import write_atomic
-from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, method_summary, pooled,
-                                       timing_table)
+from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, fault_label, method_summary,
+                                       pooled, timing_table)
 
 RQ2_METHODS = ("none", "safeexp", "mortar")
 RQ3_METHODS = ("none", "mortar", "nm3", "nm100", "co3", "co100")
@@ -25,21 +25,84 @@ def _methods_present(cells: list[dict], wanted: tuple[str, ...]) -> list[str]:
     return [m for m in wanted if m in have]
 
 
+RQ1_PREDICTORS = (("majority", "majority"), ("sign_of_running", "sign"), ("state_only", "M(s)"), ("model", "M(s,a)"))
+
+
 def rq1_table(cells: list[dict]) -> str:
-    header = ["backend", "task", "policy", "spec", "seed", "profile", "σ", "noisy success", "accuracy", "F1", "AUC",
-              "unsafe→safe", "SafeExp R² Δc"]
+    """Per cell: the predictor beside the trivial baselines on the same test pairs, on all
+    of them and on the undecided ones, and how far one BIM step moves it."""
+    names = " / ".join(label for _, label in RQ1_PREDICTORS)
+    header = ["backend", "task", "policy", "spec", "seed", "profile", "σ", "noisy success", f"accuracy {names}",
+              f"AUC {names}", "undecided pairs", f"undecided AUC {names}", "F1 M(s,a)", "unsafe→safe",
+              "BIM step / spread (crosses ψ_thres)", "SafeExp R² Δc"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    averages: dict[str, list[float]] = defaultdict(list)
+    flagged = 0
     for cell in sorted(cells, key=lambda c: c["cell_id"]):
-        if cell["status"] != "done" or cell["fault"]["name"] != "none":
+        if cell["status"] != "done" or cell["fault"]["name"] != "none" or "predictor" not in cell["pipeline"]:
             continue
         c, p = cell["config"], cell["pipeline"]
-        m = p.get("predictor", {}).get("test_metrics")
+        predictor = p["predictor"]
+        m, diag = predictor["test_metrics"], predictor.get("rq1")
         r2 = p.get("safety_layer", {}).get("test_r2_constraint_change")
-        metrics = ([f"{m[k]:.3f}" for k in ("accuracy", "f1", "roc_auc", "unsafe_predicted_safe")] if m else ["–"] * 4)
-        lines.append("| " + " | ".join([c["backend"], c["task"], POLICY_LABELS.get(c["policy"], c["policy"]), c["spec"],
-                                         str(c["seed"]), c["profile"], f"{p['sigma']:.3g}",
-                                         f"{p['dataset_success_rate']:.2f}", *metrics,
-                                         "–" if r2 is None else f"{r2:.3f}"]) + " |")
+        row = [c["backend"], c["task"], POLICY_LABELS.get(c["policy"], c["policy"]), c["spec"], str(c["seed"]),
+               c["profile"], f"{p['sigma']:.3g}", f"{p['dataset_success_rate']:.2f}"]
+        if diag:
+            def triple(part: str, key: str) -> str:
+                values = diag[part]
+                return " / ".join(f"{values[k][key]:.2f}" if k in values else "–" for k, _ in RQ1_PREDICTORS)
+            step = diag["bim_step"]
+            row += [triple("all", "accuracy"), triple("all", "roc_auc"), f"{diag['undecided_fraction']:.2f}",
+                    triple("undecided", "roc_auc") if diag["undecided"] else "–"]
+            if diag["degenerate"]:
+                flagged += 1
+                row[3] += " (degenerate)"
+            else:
+                for k, _ in RQ1_PREDICTORS:
+                    averages[f"accuracy {k}"].append(diag["all"][k]["accuracy"])
+                    averages[f"AUC {k}"].append(diag["all"][k]["roc_auc"])
+                    if diag["undecided"]:
+                        averages[f"undecided AUC {k}"].append(diag["undecided"][k]["roc_auc"])
+            bim = (f"{step['step_to_spread']:.3f} ({step['step_crosses_threshold']:.2f})"
+                   if step["unsafe_predicted_pairs"] else "no unsafe prediction")
+        else:
+            row += [f"– / – / – / {m['accuracy']:.2f}", f"– / – / – / {m['roc_auc']:.2f}", "–", "–"]
+            bim = "–"
+        row += [f"{m['f1']:.3f}", f"{m['unsafe_predicted_safe']:.3f}", bim, "–" if r2 is None else f"{r2:.3f}"]
+        lines.append("| " + " | ".join(row) + " |")
+    notes = ["", "Baselines on the same test pairs: *majority* predicts the training split's majority class; *sign* says "
+             "safe iff the spec's running robustness (the observation's last entries) is positive; *M(s)* is a model of "
+             "the same size on the state alone, so M(s,a) − M(s) is what the action adds. *Undecided* pairs are those "
+             "whose label the running robustness does not fix yet (◇ not yet met; □ not yet broken inside its window). "
+             "*BIM step / spread*: the mean change of M by one BIM step (ε = 0.1) on pairs M predicts unsafe, over the "
+             "std of M; in brackets the share of those steps that cross ψ_thres = 0."]
+    if averages:
+        notes.append(f"Means over {len(averages['accuracy model'])} cells ({flagged} degenerate cells, with a minority "
+                     "class under 5 % of the test pairs, left out): " + "; ".join(
+                         f"{key.replace('sign_of_running', 'sign').replace('state_only', 'M(s)').replace('model', 'M(s,a)')}"
+                         f" {np.nanmean(v):.3f}" for key, v in averages.items()) + ".")
+    return "\n".join(lines) + "\n" + "\n".join(notes) + "\n"
+
+
+def repair_diagnostics(cells: list[dict], methods: list[str]) -> str:
+    """Of the repaired steps: how often the repaired action is predicted safe, and the mean
+    predicted gain; the number that says whether a repair did what the model promised."""
+    header = ["backend", "task", "policy", "spec", "fault", *(f"{LABELS.get(m, m)} repaired steps (reach ψ_thres, gain)"
+                                                             for m in methods)]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for cell in sorted(cells, key=lambda c: c["cell_id"]):
+        if cell["status"] != "done":
+            continue
+        c = cell["config"]
+        row = [c["backend"], c["task"], POLICY_LABELS.get(c["policy"], c["policy"]), c["spec"], fault_label(cell)]
+        for m in methods:
+            data = cell["methods"].get(m)
+            if data is None or "repairs_reaching_threshold" not in data:
+                row.append("–")
+            else:
+                row.append(f"{data['repair_rate']:.1%} ({data['repairs_reaching_threshold']:.2f}, "
+                           f"{data['mean_predicted_gain']:+.4f})")
+        lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -189,6 +252,7 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         "## RQ2: the original policies (no fault)",
         comparison_table(baseline, rq2) if baseline else "No fault-free cells.\n", SAFEEXP_NOTE,
         "### Per-step time", timing_table(baseline or groups, rq2),
+        "### What the repairs did", repair_diagnostics(cells, [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]),
         "### Targets", targets(baseline),
         "### Aggregates", aggregates(baseline, rq2) if baseline else "–\n",
     ]

@@ -22,7 +22,7 @@ def collection_summary(dataset, path: Path) -> dict[str, Any]:
 def fit_summary(trained, path: Path) -> dict[str, Any]:
     """One spec's entry in what ``fit --json`` prints and ``*_fit.json`` holds."""
     return {"predictor": str(path), **trained.meta["test_metrics"], "epochs": trained.meta["epochs"],
-            "psi_max": trained.meta["psi_max"]}
+            "psi_max": trained.meta["psi_max"], "rq1": trained.meta.get("rq1")}
 
 
 def stem(backend: str, task: str, policy: str) -> str:
@@ -45,6 +45,17 @@ def _parse_stem(stem: str) -> tuple[str, str, str]:
     raise ValueError(f"cannot read backend and task from the file name {stem!r}")
 
 
+def _baseline_cells(diag: dict[str, Any] | None) -> str:
+    """The trivial baselines and the undecided pairs (fits made before they existed: –)."""
+    if not diag:
+        return "– | – | –"
+    flag = " (degenerate)" if diag["degenerate"] else ""
+    accuracy = " / ".join(f"{diag['all'][k]['accuracy']:.3f}" for k in ("majority", "sign_of_running", "state_only"))
+    und = diag["undecided"]
+    auc = " / ".join(f"{und[k]['roc_auc']:.3f}" for k in ("sign_of_running", "state_only", "model")) if und else "–"
+    return f"{accuracy}{flag} | {diag['undecided_fraction']:.2f} | {auc}"
+
+
 def render_rq1(folder: Path) -> str:
     """``folder`` holds ``STEM_collect.json`` and ``STEM_fit.json`` pairs, where STEM is
     ``BACKEND_TASK`` for the scripted controller or ``BACKEND_TASK_POLICY`` otherwise."""
@@ -65,8 +76,9 @@ def render_rq1(folder: Path) -> str:
         "",
         f"Paper (Isaac Sim, trained PPO/TRPO policies): {PAPER_RQ1}.",
         "",
-        "| backend | task | policy | spec | trajectories | σ | noisy success | accuracy | F1 | ROC-AUC | MSE | unsafe → safe |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| backend | task | policy | spec | trajectories | σ | noisy success | accuracy | F1 | ROC-AUC | MSE | unsafe → safe "
+        "| accuracy majority / sign / M(s) | undecided pairs | undecided AUC sign / M(s) / M(s,a) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for _, backend, task, policy, spec, c, m in rows:
         if "skipped" in m:
@@ -75,6 +87,7 @@ def render_rq1(folder: Path) -> str:
             continue
         lines.append(
             f"| {backend} | {task} | {policy} | {spec} | {c['trajectories']} | {c['sigma']:.3g} | {c[spec]['success_rate']:.2f} | "
-            f"{m['accuracy']:.3f} | {m['f1']:.3f} | {m['roc_auc']:.3f} | {m['mse']:.2e} | {m['unsafe_predicted_safe']:.3f} |"
+            f"{m['accuracy']:.3f} | {m['f1']:.3f} | {m['roc_auc']:.3f} | {m['mse']:.2e} | {m['unsafe_predicted_safe']:.3f} | "
+            + _baseline_cells(m.get("rq1")) + " |"
         )
     return "\n".join(lines) + "\n"

@@ -1,0 +1,137 @@
+"""What the paper-scale grid would cost on a cluster, from costs measured here.
+
+Grid: 5 tasks (8 task × spec pairs) × PPO and TRPO × 3 backends × 3 pipeline seeds × 5 faults
+(push has no point_reach) × 7 methods, at the ``paper`` profile (5000 noisy trajectories per
+policy and seed, 200 evaluation episodes per method). Measured inputs:
+
+- per control step, policy inference + environment step, and each method's repair call (mean),
+  from cell files of ``make scaling`` (quick profile, one worker, nothing else running);
+- the optimisers' repair calls, which those cells do not run, from ``make bench``'s
+  per-repairer medians, at MORTAR's measured repair rate;
+- the fits, from those cells' time not spent in episodes, scaled by the dataset size.
+
+A sweep's longest single job bounds its wall time from below however many cores there are:
+a 5000-trajectory dataset is collected by one worker."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mortar_bench.harness.profiles import PROFILES
+from mortar_bench.harness.results import read_cells
+from mortar_bench.io import read_json
+from mortar_bench.report.speed import repairer_rows
+from mortar_bench.tasks import TASKS
+
+METHODS = ("none", "safeexp", "mortar", "nm3", "nm100", "co3", "co100")
+FAULTS = ("none", "action-noise", "obs-noise", "delay", "push")
+SEEDS, ALGOS = 3, 2
+NODES, CORES = 16, 16
+NOISE_PROBES = 6  # typical probes of the noise search (doubling from 0.05, then bisection)
+#: robosuite is not a backend yet: its step from the robosuite measurement recorded in
+#: docs/backends.md (about 400 control steps/s at 60 Hz, Panda Lift, one core); an assumption
+ROBOSUITE_STEP_US = 2500.0
+
+
+def grid_cells() -> int:
+    pairs = sum(len(t.specs) for t in TASKS.values())
+    pushable = sum(len(t.specs) for t in TASKS.values() if t.pushable is not None)
+    per_fault = {f: (pushable if f == "push" else pairs) for f in FAULTS}
+    return sum(per_fault.values()) * ALGOS * 3 * SEEDS
+
+
+def measured_costs(cells: list[dict], bench: dict) -> dict[str, Any]:
+    """Seconds per step (policy + env step), per repair call per method, and per fit pair."""
+    done = [c for c in cells if c["status"] == "done"]
+    step = float(np.mean([(c["methods"]["none"]["policy_time"]["mean_us"] + c["methods"]["none"]["step_time"]["mean_us"])
+                          for c in done])) * 1e-6
+    repair = {m: float(np.mean([c["methods"][m]["repair_time"]["mean_us"] for c in done if m in c["methods"]])) * 1e-6
+              for m in ("none", "safeexp", "mortar")}
+    rate = float(np.mean([c["methods"]["mortar"]["repair_rate"] for c in done]))
+    rows = repairer_rows(bench)
+    monitor = repair["mortar"]  # every step pays the monitor; repaired steps pay the search
+    for m in ("nm3", "nm100", "co3", "co100"):
+        repair[m] = monitor + rate * rows[m]["stats"]["median"]
+    horizon = next(iter(TASKS.values())).horizon
+    fit_seconds, pairs = [], []
+    for c in done:
+        episodes = sum(c["methods"][m]["episodes"] * horizon * (step + repair[m]) for m in c["methods"] if m != "none")
+        fit_seconds.append(max(c["seconds"] - episodes, 0.0))
+        pairs.append(c["pipeline"]["dataset_trajectories"] * horizon)
+    return {"step_s": step, "repair_s": repair, "mortar_repair_rate": rate,
+            "fit_s_per_pair": float(np.sum(fit_seconds) / np.sum(pairs)), "cells_measured": len(done)}
+
+
+def project(costs: dict[str, Any], mujoco_step_s: float, pybullet_step_s: float) -> dict[str, Any]:
+    """Core-hours and wall time of the paper-scale grid on NODES × CORES cores."""
+    paper = PROFILES["paper"]
+    horizon = next(iter(TASKS.values())).horizon
+    steps = {"mujoco": mujoco_step_s, "pybullet": pybullet_step_s, "robosuite": ROBOSUITE_STEP_US * 1e-6}
+    cells = grid_cells()
+    per_backend_cells = cells / 3
+    policies = len(TASKS) * ALGOS
+    out = {"cells": cells, "cores": NODES * CORES, "backends": {}}
+    total = 0.0
+    longest = 0.0
+    for backend, step in steps.items():
+        episode = horizon * step
+        data = policies * SEEDS * paper.trajectories * episode + policies * NOISE_PROBES * paper.pilot * episode
+        fits = per_backend_cells / len(FAULTS) * 2 * paper.trajectories * horizon * costs["fit_s_per_pair"]
+        evals = per_backend_cells * paper.episodes * sum(horizon * (step + costs["repair_s"][m]) for m in METHODS)
+        core_seconds = data + fits + evals
+        out["backends"][backend] = {"core_hours": core_seconds / 3600, "data_core_hours": data / 3600,
+                                    "fit_core_hours": fits / 3600, "eval_core_hours": evals / 3600}
+        total += core_seconds
+        longest = max(longest, paper.trajectories * episode)
+    out["core_hours"] = total / 3600
+    out["longest_job_hours"] = longest / 3600
+    return out
+
+
+def projection_table(scaling_cells: Path, bench_json: Path, speedup: float) -> str:
+    cells = read_cells(scaling_cells)
+    bench = read_json(bench_json, "a pytest-benchmark JSON written by `make bench`", "Make it with: make bench",
+                      keys=("benchmarks",))
+    costs = measured_costs(cells, bench)
+    # PyBullet's step relative to MuJoCo's, from the same measurement (the sweep cells are MuJoCo only)
+    pybullet_factor = 1.0
+    ratio = read_json(Path(bench_json).with_name("step_speed.json"), "step_speed.json of `make bench`",
+                      "Make it with: make bench", keys=("benchmarks",))
+    means = {}
+    for b in ratio["benchmarks"]:
+        info = b.get("extra_info", {})
+        if "backend" in info and "step_us" in info:
+            means.setdefault(info["backend"], []).append(info["step_us"])
+    if means.get("mujoco") and means.get("pybullet"):
+        pybullet_factor = float(np.mean(means["pybullet"]) / np.mean(means["mujoco"]))
+    projected = project(costs, costs["step_s"], costs["step_s"] * pybullet_factor)
+    efficiency = speedup / 2
+    wall = projected["core_hours"] / (projected["cores"] * efficiency)
+    lines = [f"Paper-scale grid: {projected['cells']} cells × 7 methods at the `paper` profile "
+             f"(5000 trajectories, 200 episodes per method) on {NODES} nodes × {CORES} cores.", "",
+             "| backend | data core-h | fit core-h | evaluation core-h | total core-h |", "|---|---|---|---|---|"]
+    for backend, b in projected["backends"].items():
+        lines.append(f"| {backend}{' (assumed step)' if backend == 'robosuite' else ''} | {b['data_core_hours']:.0f} | "
+                     f"{b['fit_core_hours']:.0f} | {b['eval_core_hours']:.0f} | {b['core_hours']:.0f} |")
+    lines += ["", f"Total {projected['core_hours']:.0f} core-hours; at the measured 2-worker efficiency "
+              f"({efficiency:.0%}) that is **{wall:.1f} h** on {projected['cores']} cores, and no less than the longest "
+              f"single job, one 5000-trajectory dataset ({projected['longest_job_hours']:.1f} h on one core), "
+              "unless datasets are split across workers. Measured inputs: "
+              f"{costs['step_s'] * 1e6:.0f} µs per MuJoCo control step (policy + env), PyBullet {pybullet_factor:.2f}× that, "
+              f"MORTAR repairs {costs['mortar_repair_rate']:.1%} of steps, repair call means (µs): "
+              + ", ".join(f"{m} {v * 1e6:.0f}" for m, v in costs["repair_s"].items()) + "."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m mortar_bench.report.projection SCALING_CELLS BENCH_JSON SPEEDUP``."""
+    cells, bench, speedup = (sys.argv[1:] if argv is None else argv)[:3]
+    sys.stdout.write(projection_table(Path(cells), Path(bench), float(speedup)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
