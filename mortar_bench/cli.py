@@ -135,7 +135,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     out = args.out or f".cache/datasets/{args.backend}_{args.task}_{args.policy.replace(':', '-')}.npz"
     try:
         dataset = collect(args.backend, args.task, args.policy, args.trajectories, args.noise, args.seed,
-                          args.jobs, progress=sys.stderr.isatty())
+                          args.jobs, progress=sys.stderr.isatty(), burst=args.burst)
     except NoiseSearchError as err:
         print(f"mortar-bench: error: {err}", file=sys.stderr)
         return 1
@@ -164,7 +164,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from mortar_bench.mortar import Dataset, LabelBalanceError, fit
-    from mortar_bench.report.rq1 import fit_summary
+    from mortar_bench.report.rq1 import fit_summary, rq1_baseline_lines
 
     path = Path(args.dataset)
     dataset = Dataset.load(path)
@@ -184,6 +184,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         for spec, r in reports.items():
             print(f"{spec:<9} {r['accuracy']:8.3f} {r['f1']:6.3f} {r['roc_auc']:6.3f} {r['mse']:9.2e} "
                   f"{r['unsafe_predicted_safe']:11.3f}  {r['predictor']}")
+        for spec, r in reports.items():
+            diag = r.get("rq1")
+            if diag:
+                print(f"{spec}: " + rq1_baseline_lines(diag))
     return 0
 
 
@@ -335,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", type=_noise, default="auto",
                    help="action-noise σ, or 'auto' to find σ giving 0.4-0.8 noisy success (default: auto)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first trajectory (default: 0)")
+    p.add_argument("--burst", type=float, default=None, metavar="SECONDS",
+                   help="noise in one window of this length per trajectory, the policy alone around it "
+                        "(default: noise on every step)")
     _add_jobs(p)
     p.add_argument("--out", help="dataset file (default: .cache/datasets/BACKEND_TASK_POLICY.npz)")
     _add_json(p)

@@ -69,6 +69,8 @@ class RepairerEntry:
     target: str | Factory  # "package.module:factory", or the factory itself
     description: str = ""
     source: str = "builtin"
+    #: the Artefacts fields its factory reads, so a cell fits only what its methods use
+    needs: tuple[str, ...] = ("predictor",)
 
     def load(self) -> Factory:
         if callable(self.target):
@@ -78,10 +80,11 @@ class RepairerEntry:
 
 
 BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
-    RepairerEntry("none", lambda artefacts: NoRepair(), "the original policy's action, unchanged"),
+    RepairerEntry("none", lambda artefacts: NoRepair(), "the original policy's action, unchanged", needs=()),
     RepairerEntry("mortar", lambda artefacts: MortarRepairer(artefacts.need("predictor", "mortar")),
                   "MORTAR: targeted BIM on the action, 3 steps of ε = 0.1 (paper §3.3)"),
-    RepairerEntry("safeexp", _safeexp, "SafeExp safety layer (Dalal et al. 2018): linearised per-step constraint"),
+    RepairerEntry("safeexp", _safeexp, "SafeExp safety layer (Dalal et al. 2018): linearised per-step constraint",
+                  needs=("safety_layer",)),
     RepairerEntry("nm3", _optimiser("Nelder-Mead", 3), "MORTAR's repair problem, Nelder-Mead, 3 iterations"),
     RepairerEntry("nm100", _optimiser("Nelder-Mead", 100), "MORTAR's repair problem, Nelder-Mead, 100 iterations"),
     RepairerEntry("co3", _optimiser("COBYLA", 3), "MORTAR's repair problem, COBYLA, 3 evaluations"),
@@ -91,13 +94,14 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
 _registered: dict[str, RepairerEntry] = {}
 
 
-def register_repairer(name: str, factory: Factory, description: str = "", replace: bool = False) -> None:
+def register_repairer(name: str, factory: Factory, description: str = "", replace: bool = False,
+                      needs: tuple[str, ...] = ("predictor",)) -> None:
     """Register ``factory(artefacts) -> repairer`` under ``name`` at run time; a taken name
-    raises ``ValueError`` unless ``replace`` is true."""
+    raises ``ValueError`` unless ``replace`` is true. ``needs``: the Artefacts it reads."""
     if not replace and name in repairer_entries():
         raise ValueError(f"a repairer named {name!r} exists already ({repairer_entries()[name].source}); "
                          "pass replace=True to replace it")
-    _registered[name] = RepairerEntry(name, factory, description, source="runtime")
+    _registered[name] = RepairerEntry(name, factory, description, source="runtime", needs=needs)
 
 
 def repairer_entries() -> dict[str, RepairerEntry]:
@@ -107,6 +111,12 @@ def repairer_entries() -> dict[str, RepairerEntry]:
         entries.setdefault(ep.name, RepairerEntry(ep.name, ep.value, source=f"entry point ({ep.dist.name if ep.dist else '?'})"))
     entries.update(_registered)
     return entries
+
+
+def artefacts_needed(methods) -> set[str]:
+    """The Artefacts fields that ``methods`` read between them."""
+    entries = repairer_entries()
+    return {need for m in methods for need in entries[m].needs}
 
 
 def make_repairer(name: str, artefacts: Artefacts) -> Repairer:

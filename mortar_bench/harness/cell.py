@@ -23,6 +23,7 @@ from mortar_bench.harness.profiles import Profile, get_profile
 from mortar_bench.harness.stats import mcnemar, wilson
 from mortar_bench.mortar.repair import PSI_THRES
 from mortar_bench.parallel import map_chunks
+from mortar_bench.repairers import artefacts_needed
 
 #: seeds: a pipeline seed's dataset, then evaluation, apart from each other and from the
 #: noise search's pilot seeds (1,000,000 + i); seed s uses [s·10⁷, s·10⁷ + 10⁶)
@@ -372,11 +373,11 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     noise = noise_level(config, profile, cache, jobs, progress)
     sigma = float(noise["sigma"])
     dataset, dataset_path = dataset_for(config, profile, sigma, cache, jobs, progress)
-    needs_predictor = any(m not in ("none", "safeexp") for m in config.methods)
+    needs = artefacts_needed(config.methods)
     predictor = predictor_path = layer = layer_path = None
-    if needs_predictor:
+    if "predictor" in needs:
         predictor, predictor_path = predictor_for(config, profile, dataset, dataset_path, cache, progress)
-    if "safeexp" in config.methods:
+    if "safety_layer" in needs:
         layer, layer_path = safety_layer_for(config, profile, dataset, dataset_path, cache)
     fault = Fault.parse(config.fault).with_defaults(sigma=sigma)
     seeds = eval_seeds(config.seed, profile.episodes)

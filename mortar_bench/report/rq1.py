@@ -45,6 +45,20 @@ def _parse_stem(stem: str) -> tuple[str, str, str]:
     raise ValueError(f"cannot read backend and task from the file name {stem!r}")
 
 
+def rq1_baseline_lines(diag: dict[str, Any]) -> str:
+    """What ``fit`` prints below its table: the model beside the trivial baselines."""
+    names = (("majority", "majority"), ("sign_of_running", "sign"), ("state_only", "M(s)"), ("model", "M(s,a)"))
+    all_pairs = ", ".join(f"{label} {diag['all'][k]['accuracy']:.3f}/{diag['all'][k]['roc_auc']:.3f}" for k, label in names)
+    text = f"accuracy/AUC {all_pairs}"
+    if diag["undecided"]:
+        text += (f"; undecided pairs {diag['undecided_fraction']:.0%}, AUC "
+                 + ", ".join(f"{label} {diag['undecided'][k]['roc_auc']:.3f}" for k, label in names[1:]))
+    step = diag["bim_step"]
+    if step["unsafe_predicted_pairs"]:
+        text += f"; one BIM step moves M by {step['step_to_spread']:.3f} of its std, crossing ψ_thres {step['step_crosses_threshold']:.0%}"
+    return text + (" (degenerate: minority class under 5 %)" if diag["degenerate"] else "")
+
+
 def _baseline_cells(diag: dict[str, Any] | None) -> str:
     """The trivial baselines and the undecided pairs (fits made before they existed: –)."""
     if not diag:

@@ -132,8 +132,11 @@ def test_a_users_repairer_is_one_class_and_one_line(monkeypatch, artefacts):
             return np.asarray(action) / 2, {"repaired": True, "psi_before": 0.0, "psi_after": 0.0,
                                              "model_evals": 0, "seconds": 0.0}
 
-    repairers.register_repairer("halve", lambda artefacts: Halve())
+    repairers.register_repairer("halve", lambda artefacts: Halve(), needs=())
     out, _ = make_repairer("halve", artefacts).repair(np.zeros(OBS_DIM), np.ones(3))
     np.testing.assert_array_equal(out, 0.5)
+    # a cell fits only what its methods read
+    assert repairers.artefacts_needed(["none", "halve"]) == set()
+    assert repairers.artefacts_needed(["none", "safeexp", "co3"]) == {"safety_layer", "predictor"}
     with pytest.raises(ValueError, match="exists already"):
         repairers.register_repairer("mortar", lambda artefacts: Halve())
