@@ -84,7 +84,8 @@ class MortarEnv(gym.Env):
             self.backend.advance()
             state = self.backend.read()
             signals = self.task.signals(state)
-            obs = self.task.observe(state, [m.update(signals) for m in self._monitors])
+            running = [m.update(signals) for m in self._monitors]
+            obs = self.task.observe(state, running)
             self._check_sane(state, obs)
         except SimulationError as err:
             self._steps += 1
@@ -101,13 +102,16 @@ class MortarEnv(gym.Env):
         info["reward_terms"] = terms
         truncated = self._steps >= self.task.horizon
         if truncated:
-            info["robustness"] = self.trajectory_robustness()
+            # at the last step the running monitors hold the trajectory's robustness: no need
+            # to re-evaluate the trace (trajectory_robustness, rtamt, is the tests' reference)
+            info["robustness"] = dict(zip(self.task.specs, running))
             info["is_success"] = info["robustness"][self.spec_name] > 0
         return self._obs.copy(), float(sum(terms.values())), False, truncated, info
 
     # -- helpers ----------------------------------------------------------------------
     def trajectory_robustness(self) -> dict[str, float]:
-        """Robustness of the trajectory so far under each of the task's specs."""
+        """Robustness of the trajectory so far under each of the task's specs, by rtamt from
+        the recorded signals: the reference the running monitors are checked against."""
         return {name: robustness(f, self._signals, self.task.control_hz) for name, f in self.task.specs.items()}
 
     def _validated(self, action) -> np.ndarray:

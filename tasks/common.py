@@ -1,6 +1,8 @@
 """Observation blocks and geometry shared by the five tasks."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from mortar_bench.tasks.spec import CONTROL_HZ, HORIZON, Feature, SimState
@@ -27,7 +29,8 @@ def xy_distance(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def distance(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.linalg.norm(a - b))
+    d = a - b
+    return math.sqrt(d @ d)  # what np.linalg.norm computes for a vector, without its dispatch
 
 
 def body_feature(body: str, field: str = "pos") -> Feature:

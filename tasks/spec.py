@@ -225,4 +225,5 @@ class TaskSpec:
         """The features of ``state`` followed by each spec's running robustness, which the
         caller's :meth:`running_monitors` have just updated with this state's signals."""
         obs = np.concatenate([*(f.compute(state) for f in self.features), np.asarray(running, dtype=float)])
-        return np.clip(obs, -5.0, 5.0).astype(np.float32)
+        # minimum/maximum, not np.clip: the same values without clip's Python-level wrapper
+        return np.minimum(np.maximum(obs, -5.0), 5.0).astype(np.float32)

@@ -94,3 +94,19 @@ def test_two_fresh_environments_with_one_seed_agree():
         return np.array(obs)
 
     np.testing.assert_array_equal(run(), run())
+
+
+@pytest.mark.parametrize("task", ["cube_stack", "peg_in_hole", "ball_balance"])
+def test_final_robustness_from_the_running_monitors_equals_rtamts(task):
+    """The last step reports the running monitors' values; rtamt over the recorded signals
+    stays the reference (◇ with a conjunction, □ over a window, □ with two specs)."""
+    from mortar_bench.env import MortarEnv
+    from mortar_bench.policies import make_policy
+
+    env = MortarEnv(task, backend="mujoco")
+    policy = make_policy("random", env.task, seed=3)
+    obs, _ = env.reset(seed=3)
+    truncated = False
+    while not truncated:
+        obs, _, _, truncated, info = env.step(policy(obs))
+    assert info["robustness"] == env.trajectory_robustness()

@@ -2,6 +2,8 @@
 differential IK, task objects compiled from the task spec."""
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -14,6 +16,9 @@ from mortar_bench.tasks.spec import BodyState, Command, InitialState, SimState, 
 #: the arm servos' kv/kp (450/4500, 350/3500, 200/2000 in panda.xml)
 SERVO_LAG = 0.1
 _IK_ITERATIONS = 200
+# enum members read once: an attribute look-up through mujoco's enum type costs more than the call
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+_SITE, _BODY = int(mujoco.mjtObj.mjOBJ_SITE), int(mujoco.mjtObj.mjOBJ_BODY)
 
 
 class MujocoBackend(Backend):
@@ -118,7 +123,7 @@ class MujocoBackend(Backend):
     def apply(self, command: Command) -> None:
         d = self.data
         velocity = np.asarray(command.tcp_velocity)
-        self._target = np.clip(self._target + velocity * self.task.dt, self._low, self._high)
+        self._target = np.minimum(np.maximum(self._target + velocity * self.task.dt, self._low), self._high)
         q = d.qpos[:ARM_DOF]
         # the servo-lag feed-forward rides in the task error: J⁺ is linear
         error = self._pose_error(self._target)
@@ -131,9 +136,10 @@ class MujocoBackend(Backend):
 
     def advance(self) -> None:
         m, d = self.model, self.data
-        warnings_before = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        warning = d.warning[_BADQACC]
+        warnings_before = warning.number
         mujoco.mj_step(m, d, nstep=self.substeps)
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number != warnings_before or not np.all(np.isfinite(d.qpos)):
+        if warning.number != warnings_before or not math.isfinite(d.qpos.sum()):  # NaN or inf anywhere
             raise SimulationError(f"MuJoCo rejected the accelerations at t = {d.time:.3f} s (unstable simulation)")
         # mj_step leaves kinematics one substep old; refresh so reads match qpos/qvel.
         mujoco.mj_kinematics(m, d)
@@ -149,11 +155,11 @@ class MujocoBackend(Backend):
     def read(self) -> SimState:
         m, d = self.model, self.data
         vel = self._vel6
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._tcp, vel, 0)
+        mujoco.mj_objectVelocity(m, d, _SITE, self._tcp, vel, 0)
         tcp_vel = vel[3:].copy()
         bodies = {}
         for name, bid in self._bodies.items():
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, bid, vel, 0)
+            mujoco.mj_objectVelocity(m, d, _BODY, bid, vel, 0)
             bodies[name] = BodyState(d.xpos[bid].copy(), d.xquat[bid].copy(), vel[3:].copy())
         width = float(d.qpos[self._finger_qpos[0]] + d.qpos[self._finger_qpos[1]])
         return SimState(time=float(d.time), tcp_pos=d.site_xpos[self._tcp].copy(), tcp_vel=tcp_vel,

@@ -12,14 +12,13 @@ DAMPING = 0.05
 ORIENTATION_GAIN = 0.5
 NULL_SPACE_GAIN = 0.05
 _DAMPING_6 = DAMPING**2 * np.eye(6)
-_SKEW_ROWS, _SKEW_COLS = [2, 0, 1], [1, 2, 0]
 
 
 def orientation_error(current: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Small-angle rotation vector taking ``current`` to ``target`` (3x3, columns = axes):
     half the sum of column cross products, computed as the skew part of target·currentᵀ."""
-    m = target @ current.T
-    return 0.5 * (m[_SKEW_ROWS, _SKEW_COLS] - m[_SKEW_COLS, _SKEW_ROWS])
+    m = (target @ current.T).tolist()
+    return 0.5 * np.array([m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1]])
 
 
 def dls_step(jacobian: np.ndarray, task_error: np.ndarray, posture: np.ndarray) -> np.ndarray:
