@@ -14,6 +14,12 @@ from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, 
                                        pooled, timing_table)
 
 RQ2_METHODS = ("none", "safeexp", "mortar")
+REPAIR_NOTE = ("Share of steps repaired; in brackets, of the repaired steps, the share whose repaired action the "
+               "method's own model predicts safe (M ≥ ψ_thres for MORTAR and the optimisers; for SafeExp the "
+               "linearised constraint, whose projection lands on the boundary itself and, by the 1e-8 in its "
+               "denominator, just short of it, so 0 there says nothing), and the mean predicted gain of a repair. "
+               "A gain far below the spread of M (the RQ1 table's BIM column) is a repair the model barely "
+               "believes in.")
 RQ3_METHODS = ("none", "mortar", "nm3", "nm100", "co3", "co100")
 SAFEEXP_NOTE = ("SafeExp enforces each spec's predicate as a per-step state constraint. For a ◇ spec "
                 "(point_reach, cube_stack, ball_catch) that reads the liveness property as a demand on every "
@@ -145,6 +151,42 @@ def aggregates(groups: dict[tuple, dict], methods: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def where_and_why(groups: dict[tuple, dict]) -> str:
+    """Per row, MORTAR against Ori beside the numbers that explain the outcome: how many
+    unsafe pairs the model calls safe (repair never triggers), how often it repairs, how far
+    one BIM step moves M against its spread, and how often a repair reaches ψ_thres."""
+    header = ["backend", "task", "policy", "spec", "fault", "Ori", "MORTAR", "gained / lost (p)", "unsafe→safe",
+              "repaired steps", "BIM step / spread", "repairs reaching ψ_thres", "reading"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for key in sorted(groups):
+        group = groups[key]
+        if "mortar" not in group["methods"]:
+            continue
+        ori, mortar = method_summary(group["methods"]["none"]), method_summary(group["methods"]["mortar"])
+        diag = [c["pipeline"].get("predictor", {}) for c in group["cells"]]
+        missed = float(np.nanmean([d["test_metrics"]["unsafe_predicted_safe"] for d in diag if d]))
+        steps = [d["rq1"]["bim_step"]["step_to_spread"] for d in diag if d.get("rq1") and d["rq1"]["bim_step"]["unsafe_predicted_pairs"]]
+        step = float(np.mean(steps)) if steps else float("nan")
+        reach = [c["methods"]["mortar"].get("repairs_reaching_threshold", float("nan")) for c in group["cells"]]
+        reach_mean = float(np.nanmean(reach)) if np.any(np.isfinite(reach)) else float("nan")
+        if mortar["p_value"] < 0.05:
+            reading = "gain" if mortar["gained"] > mortar["lost"] else "loss"
+        elif ori["rate"] >= 0.95:
+            reading = "Ori at ceiling"
+        elif step < 0.05:
+            reading = "BIM step too small for M"
+        elif missed > 0.3:
+            reading = "monitor misses unsafe pairs"
+        else:
+            reading = "no significant change"
+        lines.append("| " + " | ".join([key[0], key[1], POLICY_LABELS.get(key[2], key[2]), key[3], key[4],
+                                         f"{ori['rate']:.2f}", f"{mortar['rate']:.2f}",
+                                         f"+{mortar['gained']} −{mortar['lost']} ({mortar['p_value']:.2g})",
+                                         f"{missed:.2f}", f"{mortar['repair_rate']:.1%}", f"{step:.3f}",
+                                         f"{reach_mean:.2f}", reading]) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def targets(groups: dict[tuple, dict]) -> str:
     """The harness's targets, checked on the rows at hand, without the fault scenarios' tuning."""
     standard = [(k, g) for k, g in groups.items() if k[3] == "standard" and "mortar" in g["methods"]]
@@ -163,30 +205,35 @@ def targets(groups: dict[tuple, dict]) -> str:
 
 
 def _plot_success(groups: dict[tuple, dict], methods: list[str], path: Path) -> Path:
+    """One row of bars per backend (and fault): success with its interval per method."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    keys = sorted(groups)
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(keys) * len(methods) / 2), 4.2))
+    panels = sorted({(k[0], k[4]) for k in groups})
+    widest = max(sum(1 for k in groups if (k[0], k[4]) == panel) for panel in panels)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(max(6.0, 0.75 * widest * len(methods) / 2), 3.2 * len(panels)),
+                             squeeze=False)
     width = 0.8 / len(methods)
-    for i, m in enumerate(methods):
-        xs, ys, err = [], [], [[], []]
-        for j, key in enumerate(keys):
-            if m in groups[key]["methods"]:
-                s = method_summary(groups[key]["methods"][m])
-                xs.append(j + (i - (len(methods) - 1) / 2) * width)
-                ys.append(s["rate"])
-                err[0].append(s["rate"] - s["low"])
-                err[1].append(s["high"] - s["rate"])
-        ax.bar(xs, ys, width, yerr=err, capsize=2, label=LABELS.get(m, m))
-    ax.set_xticks(range(len(keys)))
-    ax.set_xticklabels([f"{k[1]}\n{k[0]} {POLICY_LABELS.get(k[2], k[2])}\n{k[3]}" + ("" if k[4] == "none" else f"\n{k[4]}")
-                        for k in keys], fontsize=7)
-    ax.set_ylabel("success rate (95 % Wilson interval)")
-    ax.set_ylim(0, 1.05)
-    ax.legend(fontsize=8, ncol=len(methods), loc="lower center", bbox_to_anchor=(0.5, 1.0))
+    for ax, panel in zip(axes[:, 0], panels):
+        keys = sorted(k for k in groups if (k[0], k[4]) == panel)
+        for i, m in enumerate(methods):
+            xs, ys, err = [], [], [[], []]
+            for j, key in enumerate(keys):
+                if m in groups[key]["methods"]:
+                    s = method_summary(groups[key]["methods"][m])
+                    xs.append(j + (i - (len(methods) - 1) / 2) * width)
+                    ys.append(s["rate"])
+                    err[0].append(s["rate"] - s["low"])
+                    err[1].append(s["high"] - s["rate"])
+            ax.bar(xs, ys, width, yerr=err, capsize=2, label=LABELS.get(m, m))
+        ax.set_xticks(range(len(keys)))
+        ax.set_xticklabels([f"{k[1]}\n{POLICY_LABELS.get(k[2], k[2])} {k[3]}" for k in keys], fontsize=7)
+        ax.set_title(f"{panel[0]}, fault: {panel[1]}", fontsize=9)
+        ax.set_ylabel("success (95 % CI)", fontsize=8)
+        ax.set_ylim(0, 1.05)
+    axes[0, 0].legend(fontsize=8, ncol=len(methods), loc="lower center", bbox_to_anchor=(0.5, 1.12))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -253,7 +300,12 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         comparison_table(baseline, rq2) if baseline else "No fault-free cells.\n", SAFEEXP_NOTE,
         "### Per-step time", timing_table(baseline or groups, rq2),
         "### What the repairs did", repair_diagnostics(cells, [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]),
+        REPAIR_NOTE,
         "### Targets", targets(baseline),
+        "### Where MORTAR helps, and why", where_and_why(baseline),
+        ("The reading takes the first that applies: a significant change (exact McNemar, 95 %); Ori already at "
+         "0.95 or more; one BIM step moving M by less than 5 % of its spread; the monitor calling more than 30 % "
+         "of unsafe test pairs safe; otherwise no significant change. Diagnostics are means over the row's seeds."),
         "### Aggregates", aggregates(baseline, rq2) if baseline else "–\n",
     ]
     if len(rq3) > 2:
@@ -267,8 +319,8 @@ def write_report(folder: Path, out: Path) -> list[Path]:
                                                             paper=False)]
     if failed:
         sections += ["## Failed cells", "\n".join(f"- `{c['cell_id']}`: {c['reason']}" for c in failed) + "\n"]
-    written = [_plot_success(groups, rq2, plots / "success.png"), _plot_repair_time(cells, [m for m in rq3 + rq2 if m != "none"],
-                                                                                   plots / "repair_time.png")]
+    repairers = [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]
+    written = [_plot_success(groups, rq2, plots / "success.png"), _plot_repair_time(cells, repairers, plots / "repair_time.png")]
     sections += ["## Plots", "![success rates](plots/success.png)\n\n![repair time per step](plots/repair_time.png)"]
     report = write_atomic(out / "REPORT.md", "\n\n".join(s.rstrip("\n") for s in sections) + "\n")
     return [report, write_csv(cells, out / "cells.csv"), *written]

@@ -28,7 +28,13 @@ def cell(backend, task, spec, seed, rates, fault="none"):
             "code_version": "0.1.0+abc", "machine": {"cpu": "CPU X", "cores": 2, "date": "2026-12-15"},
             "pipeline": {"sigma": 0.2, "dataset_success_rate": 0.6,
                          "predictor": {"test_metrics": {"accuracy": 0.9, "f1": 0.8, "roc_auc": 0.95,
-                                                        "unsafe_predicted_safe": 0.1}},
+                                                        "unsafe_predicted_safe": 0.1},
+                                       "rq1": {"all": {k: {"accuracy": acc, "roc_auc": 0.5 + acc / 2} for k, acc in
+                                                       (("majority", 0.6), ("sign_of_running", 0.8), ("state_only", 0.85),
+                                                        ("model", 0.9))},
+                                               "undecided": {}, "undecided_fraction": 0.4, "degenerate": False,
+                                               "bim_step": {"unsafe_predicted_pairs": 10, "step_to_spread": 0.02,
+                                                            "step_crosses_threshold": 0.1}}},
                          "safety_layer": {"test_r2_constraint_change": 0.5}},
             "methods": methods}
 
@@ -58,6 +64,13 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     assert cells[6] == "40" and cells[7].startswith("0.75 [") and cells[9] == "**0.90 [0.77, 0.96]**"
     # the paper's row beside ours: Ori / SafeExp / MORTAR = 0.82 / 0.74 / 0.86
     assert cells[-1] == "0.82 / 0.74 / 0.86"
+    # the RQ1 row puts the baselines beside the model: majority / sign / M(s) / M(s,a)
+    assert "| 0.60 / 0.80 / 0.85 / 0.90 | 0.80 / 0.90 / 0.93 / 0.95 | 0.40 | – |" in report
+    # MuJoCo: +6 −0 over two seeds, p = 2 / 2^6; PyBullet: +1 −0, not significant, Ori below 0.95, small BIM step
+    why = {line.split(" | ")[0].strip("| "): line for line in report.split("### Where MORTAR helps")[1].split("The reading")[0].splitlines()
+           if line.startswith("| mujoco") or line.startswith("| pybullet")}
+    assert "+6 −0 (0.031)" in why["mujoco"] and why["mujoco"].endswith("| gain |")
+    assert why["pybullet"].endswith("| BIM step too small for M |")
     for heading in ("## RQ1", "## RQ2", "### Per-step time", "### Aggregates", "## Across simulators",
                     "## Fault: delay", "## Failed cells", "## Plots"):
         assert heading in report
