@@ -24,10 +24,12 @@ ENTRY_POINT_GROUP = "mortar_bench.repairers"
 @dataclass(frozen=True)
 class Artefacts:
     """What a cell has fitted for its repairers: MORTAR's predictor (``FastPredictor``)
-    and, where a method needs one, the SafeExp safety layer."""
+    and, where a method needs them, the SafeExp safety layer and the BIM settings chosen on
+    validation seeds (``{"epsilon": ..., "iterations": ...}``, for ``mortar+``)."""
 
     predictor: FastPredictor | None = None
     safety_layer: Any = None
+    bim_settings: dict[str, Any] | None = None
 
     def need(self, what: str, method: str) -> Any:
         value = getattr(self, what)
@@ -83,6 +85,10 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("none", lambda artefacts: NoRepair(), "the original policy's action, unchanged", needs=()),
     RepairerEntry("mortar", lambda artefacts: MortarRepairer(artefacts.need("predictor", "mortar")),
                   "MORTAR: targeted BIM on the action, 3 steps of ε = 0.1 (paper §3.3)"),
+    RepairerEntry("mortar+", lambda artefacts: MortarRepairer(artefacts.need("predictor", "mortar+"),
+                                                              **artefacts.need("bim_settings", "mortar+")),
+                  "MORTAR with its step size ε and iteration count chosen per cell on validation seeds",
+                  needs=("predictor", "bim_settings")),
     RepairerEntry("safeexp", _safeexp, "SafeExp safety layer (Dalal et al. 2018): linearised per-step constraint",
                   needs=("safety_layer",)),
     RepairerEntry("nm3", _optimiser("Nelder-Mead", 3), "MORTAR's repair problem, Nelder-Mead, 3 iterations"),

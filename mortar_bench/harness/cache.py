@@ -27,6 +27,7 @@ CODE_OF: dict[str, tuple[str, ...]] = {
     "predictor": ("mortar_bench.mortar.predictor",),  # plus its dataset's key, which holds the dataset's code
     "safety_layer": ("mortar_bench.baselines.safeexp", "mortar_bench.tasks"),
     "episodes": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
+    "bim_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
 }
 
 

@@ -29,6 +29,11 @@ from mortar_bench.repairers import artefacts_needed
 #: noise search's pilot seeds (1,000,000 + i); seed s uses [s·10⁷, s·10⁷ + 10⁶)
 SEED_STRIDE = 10_000_000
 EVAL_SEED_OFFSET = 2_000_000
+VALIDATION_SEED_OFFSET = 3_000_000  # where methods tuned per cell choose their settings
+#: mortar+'s candidates, the paper's first (it wins ties): larger steps and more of them
+#: move M further than the paper's 3 × 0.1, which moves it by a few % of its spread
+BIM_CANDIDATES = ({"epsilon": 0.1, "iterations": 3}, {"epsilon": 0.1, "iterations": 10},
+                  {"epsilon": 0.3, "iterations": 3}, {"epsilon": 0.3, "iterations": 10})
 CHUNK = 10  # episodes per worker task
 NOISE_BAND = (0.4, 0.8)  # noisy success the dataset aims at (paper Table 3)
 #: quantiles of the per-step times kept in a result, for distribution plots
@@ -181,6 +186,7 @@ class _Evaluation:
     fault: Fault
     predictor: str | None
     safety_layer: str | None
+    bim_settings: tuple[tuple[str, Any], ...] | None = None
 
     def _repairer(self, method: str, loaded: dict[str, Any]):
         from mortar_bench.baselines.safeexp import SafetyLayer
@@ -190,7 +196,8 @@ class _Evaluation:
         if "artefacts" not in loaded:
             loaded["artefacts"] = Artefacts(
                 predictor=TrainedPredictor.load(self.predictor).fast() if self.predictor else None,
-                safety_layer=SafetyLayer.load(self.safety_layer) if self.safety_layer else None)
+                safety_layer=SafetyLayer.load(self.safety_layer) if self.safety_layer else None,
+                bim_settings=dict(self.bim_settings) if self.bim_settings else None)
         return make_repairer(method, loaded["artefacts"])
 
     def __call__(self, items: tuple[tuple[str, int], ...]) -> list[dict[str, Any]]:
@@ -326,6 +333,31 @@ def eval_seeds(seed: int, episodes: int) -> list[int]:
     return [EVAL_SEED_OFFSET + seed * SEED_STRIDE + i for i in range(episodes)]
 
 
+def validation_seeds(seed: int, episodes: int) -> list[int]:
+    return [VALIDATION_SEED_OFFSET + seed * SEED_STRIDE + i for i in range(episodes)]
+
+
+def tuned_bim(config: CellConfig, profile: Profile, fault: Fault, predictor_path: Path, cache: Cache, jobs: int,
+              progress: bool) -> dict[str, Any]:
+    """mortar+'s ε and iteration count: the candidate with the highest success on validation
+    seeds (never the evaluation seeds), the paper's settings winning ties."""
+    seeds = validation_seeds(config.seed, profile.validation)
+
+    def make() -> dict[str, Any]:
+        tried = []
+        for candidate in BIM_CANDIDATES:
+            job = _Evaluation(config.backend, config.task, config.policy, fault, str(predictor_path), None,
+                              tuple(sorted(candidate.items())))
+            rows = _evaluate(job, [("mortar+", s) for s in seeds], jobs, progress, f"{_desc(config)} validate {candidate}")
+            tried.append({**candidate, "success_rate": float(np.mean([r["robustness"][config.spec] > 0 for r in rows]))})
+        best = max(tried, key=lambda t: t["success_rate"])  # max keeps the first of equals: the paper's
+        return {"chosen": {"epsilon": best["epsilon"], "iterations": best["iterations"]}, "validation": tried,
+                "seeds": [seeds[0], len(seeds)]}
+
+    return cache.get_json("bim_settings", {"predictor": predictor_path.name, "fault": fault.label(),
+                                           "seeds": [seeds[0], len(seeds)], "candidates": BIM_CANDIDATES}, make)
+
+
 def run_cell(config: CellConfig, cache: Cache | None = None, jobs: int = 1, progress: bool = False) -> CellResult:
     """Evaluate ``config``; a degenerate pipeline is a ``failed`` result with its reason,
     not an exception, so a sweep goes on."""
@@ -381,8 +413,10 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
         layer, layer_path = safety_layer_for(config, profile, dataset, dataset_path, cache)
     fault = Fault.parse(config.fault).with_defaults(sigma=sigma)
     seeds = eval_seeds(config.seed, profile.episodes)
+    tuned = tuned_bim(config, profile, fault, predictor_path, cache, jobs, progress) if "bim_settings" in needs else None
     job = _Evaluation(config.backend, config.task, config.policy, fault,
-                      str(predictor_path) if predictor_path else None, str(layer_path) if layer_path else None)
+                      str(predictor_path) if predictor_path else None, str(layer_path) if layer_path else None,
+                      tuple(sorted(tuned["chosen"].items())) if tuned else None)
     original = original_episodes(config, profile, fault, cache, jobs, progress)
     desc = _desc(config)
     others = [m for m in config.methods if m != "none"]
@@ -401,6 +435,8 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
         pipeline["predictor"] = {"file": predictor_path.name, "test_metrics": meta["test_metrics"], "rq1": meta.get("rq1"),
                                  "epochs": meta["epochs"], "psi_max": meta["psi_max"], "a_min": meta["a_min"],
                                  "a_max": meta["a_max"]}
+    if tuned is not None:
+        pipeline["bim_settings"] = tuned
     if layer is not None:
         pipeline["safety_layer"] = {"file": layer_path.name, **{k: layer.meta[k] for k in (
             "constraints", "test_r2_next_constraint", "test_r2_constraint_change")}}

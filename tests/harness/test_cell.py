@@ -106,3 +106,20 @@ def test_finished_cells_are_skipped_and_a_degenerate_one_is_recorded_as_failed(c
                                  profile="smoke"), Cache(tmp_path / "other"))
     assert failed.status == "failed" and "every training trajectory satisfies" in failed.reason
     assert json.loads(json.dumps(failed.to_json()))["reason"] == failed.reason
+
+
+def test_mortar_plus_chooses_its_settings_on_validation_seeds_only(cache_dir):
+    config = CellConfig("mujoco", "point_reach", "scripted", "strict", methods=("none", "mortar", "mortar+"),
+                        profile="smoke")
+    result = run_cell(config, Cache(cache_dir))
+    assert result.status == "done"
+    tuned = result.pipeline["bim_settings"]
+    from mortar_bench.harness.cell import BIM_CANDIDATES, EVAL_SEED_OFFSET, VALIDATION_SEED_OFFSET
+
+    assert [{k: t[k] for k in ("epsilon", "iterations")} for t in tuned["validation"]] == list(BIM_CANDIDATES)
+    best = max(t["success_rate"] for t in tuned["validation"])
+    first_best = next(t for t in tuned["validation"] if t["success_rate"] == best)
+    assert tuned["chosen"] == {"epsilon": first_best["epsilon"], "iterations": first_best["iterations"]}
+    assert tuned["seeds"] == [VALIDATION_SEED_OFFSET, TINY.validation]  # disjoint from the evaluation seeds
+    assert result.pipeline["eval_seeds"][0] == EVAL_SEED_OFFSET
+    assert len(result.methods["mortar+"]["robustness"]) == TINY.episodes

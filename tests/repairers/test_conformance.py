@@ -2,6 +2,8 @@
 interface and info keys, finite output inside the action bounds, bad input refused,
 determinism, safe actions untouched by the monitor-based ones, and for the optimisers a
 repaired action that scores at least as high on M as the original."""
+import re
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,7 @@ from tests.mortar.synthetic import synthetic_dataset
 TASK = TASKS["point_reach"]  # the safety layer needs a task; the synthetic predictor takes its sizes
 OBS_DIM = TASK.obs_dim
 NAMES = list(repairer_entries())
-MONITORED = {"mortar", "nm3", "nm100", "co3", "co100"}
+MONITORED = {"mortar", "mortar+", "nm3", "nm100", "co3", "co100"}
 OPTIMISERS = {"nm3", "nm100", "co3", "co100"}
 INFO_KEYS = {"repaired", "psi_before", "psi_after", "model_evals", "seconds"}
 
@@ -33,7 +35,7 @@ def random_safety_layer(seed=0):
 @pytest.fixture(scope="module")
 def artefacts():
     return Artefacts(predictor=fit(synthetic_dataset(obs_dim=OBS_DIM), seed=0, max_epochs=40).fast(),
-                     safety_layer=random_safety_layer())
+                     safety_layer=random_safety_layer(), bim_settings={"epsilon": 0.3, "iterations": 10})
 
 
 def pairs(n, seed=1):
@@ -116,7 +118,7 @@ def test_cobyla_moves_within_three_evaluations(artefacts):
 def test_unknown_names_list_the_choices(artefacts):
     from mortar_bench.tasks import UnknownNameError
 
-    with pytest.raises(UnknownNameError, match="unknown repairer 'bim'; choose one of: none, mortar, safeexp"):
+    with pytest.raises(UnknownNameError, match=re.escape("unknown repairer 'bim'; choose one of: none, mortar, mortar+, safeexp")):
         make_repairer("bim", artefacts)
     with pytest.raises(ValueError, match="needs a fitted predictor"):
         make_repairer("mortar", Artefacts())
