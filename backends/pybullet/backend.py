@@ -23,6 +23,8 @@ POSITION_GAIN = 0.3
 IK_ITERATIONS = 20
 HOLD_FORCE = 2000.0
 _ARM = list(range(ARM_DOF))
+# the IK call's constant arguments as the lists pybullet takes, converted once
+_JOINT_LOW, _JOINT_HIGH, _REST = JOINT_LOW.tolist(), JOINT_HIGH.tolist(), READY_JOINTS.tolist()
 
 
 def _cross(a, b) -> np.ndarray:
@@ -71,11 +73,11 @@ class PybulletBackend(Backend):
     def _ik(self, tcp: np.ndarray, iterations: int) -> np.ndarray:
         q = pb.calculateInverseKinematics(
             self.robot, HAND_LINK, hand_target(tcp).tolist(), HAND_DOWN_XYZW,
-            lowerLimits=JOINT_LOW.tolist(), upperLimits=JOINT_HIGH.tolist(), jointRanges=self._ranges,
-            restPoses=READY_JOINTS.tolist(), maxNumIterations=iterations, residualThreshold=1e-6,
+            lowerLimits=_JOINT_LOW, upperLimits=_JOINT_HIGH, jointRanges=self._ranges,
+            restPoses=_REST, maxNumIterations=iterations, residualThreshold=1e-6,
             physicsClientId=self.client,
         )
-        return np.clip(np.asarray(q[:ARM_DOF]), JOINT_LOW, JOINT_HIGH)
+        return np.minimum(np.maximum(np.asarray(q[:ARM_DOF]), JOINT_LOW), JOINT_HIGH)
 
     def _start_joints(self, tcp: np.ndarray) -> np.ndarray:
         key = tuple(np.round(tcp, 9))
