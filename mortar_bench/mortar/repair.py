@@ -8,6 +8,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
+from mortar_bench.mortar import kernel
 from mortar_bench.mortar.predictor import FastPredictor
 from mortar_bench.policies.base import Policy, reset_policy
 
@@ -40,7 +41,7 @@ class MortarRepairer:
     [A_min, A_max] (statistics of the predictor's training data)."""
 
     def __init__(self, predictor: FastPredictor, psi_thres: float = PSI_THRES, epsilon: float = EPSILON,
-                 iterations: int = ITERATIONS, alpha: float = ALPHA) -> None:
+                 iterations: int = ITERATIONS, alpha: float = ALPHA, compiled: bool = True) -> None:
         meta = predictor.meta
         self.predictor = predictor
         self.psi_thres, self.epsilon, self.iterations, self.alpha = psi_thres, epsilon, iterations, alpha
@@ -48,8 +49,37 @@ class MortarRepairer:
         if self.psi_max <= psi_thres:
             raise ValueError(f"ψ_max = {self.psi_max:.4g} must exceed ψ_thres = {psi_thres:.4g}")
         self.a_min, self.a_max = np.asarray(meta["a_min"], float), np.asarray(meta["a_max"], float)
+        # the compiled kernel where numba is installed and the network has the suite's shape;
+        # the numpy path below stays the reference (and the fallback)
+        self.compiled = compiled and kernel.AVAILABLE and len(predictor.hidden) == 1
+        if self.compiled:
+            (w2, b2), = predictor.hidden
+            c = np.ascontiguousarray
+            self._weights = (c(predictor.w1_obs), c(predictor.b1), c(predictor.w1_act), c(w2), c(w2.T), c(b2),
+                             c(predictor.w_out), float(predictor.b_out))
 
     def repair(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        if self.compiled:
+            return self._repair_compiled(obs, action)
+        return self._repair_numpy(obs, action)
+
+    def _repair_compiled(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        start = time.perf_counter()
+        obs, a0 = np.asarray(obs, dtype=np.float64), np.asarray(action, dtype=np.float64)
+        self.predictor.check(obs, a0)
+        if obs.ndim != 1 or a0.ndim != 1:
+            raise ValueError(f"repair takes one pair (1-D obs and action), got {obs.shape} and {a0.shape}; "
+                             "use repair_batch for many")
+        out = np.empty(a0.shape)
+        status, repaired, before, after, evals = kernel.repair_pair(
+            obs, a0, *self._weights, self.psi_thres, self.psi_max, self.epsilon, self.iterations, self.alpha,
+            self.a_min, self.a_max, out)
+        if status:  # the kernel checks finiteness itself: the same refusal as finite_input's
+            finite_input("observation" if status == 1 else "action", obs if status == 1 else a0)
+        return out, {"repaired": bool(repaired), "psi_before": before, "psi_after": after, "model_evals": evals,
+                     "seconds": time.perf_counter() - start}
+
+    def _repair_numpy(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         start = time.perf_counter()
         p = self.predictor
         obs, a0 = finite_input("observation", obs), finite_input("action", action)

@@ -82,3 +82,73 @@ def test_step_speed_and_overhead(benchmark, backend, task):
     assert 1 / step >= min_rate, f"{1 / step:.0f} control steps/s (target >= {min_rate})"
     assert overhead <= max_overhead, (f"adapter overhead {overhead:.0%} of a step: {step * 1e6:.0f} us against "
                                       f"{raw_step * 1e6:.0f} us of raw physics (target <= {max_overhead:.0%})")
+
+
+# --- repair relative to the step it protects (targets: repaired <= 5 %, monitor-only <= 2 %) ---
+
+REPAIR_SHARE = {"repaired": 0.05, "monitor": 0.02}
+
+
+@pytest.fixture(scope="module")
+def task_predictors():
+    """A small predictor of each task's observation size (the cost does not depend on the fit)."""
+    from mortar_bench.mortar import fit
+    from tests.mortar.synthetic import synthetic_dataset
+
+    return {t.name: fit(synthetic_dataset(trajectories=60, length=20, obs_dim=t.obs_dim), max_epochs=3).fast()
+            for t in TASKS.values()}
+
+
+def _pair_needing(repairer, obs_dim, evals):
+    rng = np.random.default_rng(0)
+    for _ in range(100_000):
+        obs = rng.normal(0, 0.5, obs_dim)
+        obs[0] = rng.uniform(-1.5, 1.0)
+        act = rng.uniform(-1, 1, 3)
+        if repairer.repair(obs, act)[1]["model_evals"] == evals:
+            return obs, act
+    raise AssertionError(f"no pair needing {evals} evaluations")
+
+
+def _median_call(fn, args, rounds=7, number=500) -> float:
+    times = []
+    for _ in range(rounds):
+        start = time.perf_counter()
+        for _ in range(number):
+            fn(*args)
+        times.append((time.perf_counter() - start) / number)
+    return float(np.median(times))
+
+
+@pytest.mark.parametrize("backend", [b for b in INSTALLED_BACKENDS if b in TARGETS])
+@pytest.mark.parametrize("task", list(TASKS))
+def test_repair_relative_to_the_step(benchmark, backend, task, task_predictors):
+    from mortar_bench.mortar import MortarRepairer
+
+    env = mortar_bench.make(task, backend=backend)
+    hold = np.zeros(3, np.float32)
+
+    def episode():
+        for _ in range(STEPS):
+            env.step(hold)
+
+    def fresh_episode():
+        env.reset(seed=0)
+
+    benchmark.pedantic(episode, setup=fresh_episode, rounds=5, iterations=1)
+    env.close()
+    step = benchmark.stats.stats.median / STEPS
+    fast = task_predictors[task]
+    repairer, reference = MortarRepairer(fast), MortarRepairer(fast, compiled=False)
+    dim = TASKS[task].obs_dim
+    repaired_pair, monitor_pair = _pair_needing(reference, dim, 5), _pair_needing(reference, dim, 1)
+    repaired, monitor = _median_call(repairer.repair, repaired_pair), _median_call(repairer.repair, monitor_pair)
+    numpy_repaired = _median_call(reference.repair, repaired_pair)
+    benchmark.extra_info.update(
+        backend=backend, task=task, step_us=step * 1e6, repaired_us=repaired * 1e6, monitor_us=monitor * 1e6,
+        numpy_repaired_us=numpy_repaired * 1e6, compiled=repairer.compiled,
+        repaired_share=repaired / step, monitor_share=monitor / step)
+    print(f"\n{backend} {task}: step {step * 1e6:.0f} us; repaired {repaired * 1e6:.1f} us ({repaired / step:.1%}), "
+          f"monitor-only {monitor * 1e6:.1f} us ({monitor / step:.1%}); numpy reference {numpy_repaired * 1e6:.1f} us")
+    assert repaired / step <= REPAIR_SHARE["repaired"], f"repaired step {repaired / step:.1%} of env.step (target <= 5 %)"
+    assert monitor / step <= REPAIR_SHARE["monitor"], f"monitor-only step {monitor / step:.1%} of env.step (target <= 2 %)"
