@@ -76,18 +76,26 @@ safeexp: setup
 	done
 	$(BIN)/python -m mortar_bench.report.safeexp results/safeexp results/safeexp.md
 
-# Sweep scaling on this machine: the same 4 quick cells (MuJoCo point_reach, zoo PPO, both specs,
-# 2 seeds) with 1 and 2 workers, local pool and Ray, each from an empty cache (results/scaling.json).
+# Sweep scaling on this machine: the same 4 quick cells (MuJoCo ball_catch, zoo PPO and TRPO, 2 seeds:
+# two noise searches, four datasets, four cells of equal size) with 1 and 2 workers, local pool and
+# Ray, each from an empty cache (results/scaling.json).
 SCALING_DIR ?= .cache/scaling
 scaling: setup
 	@rm -rf $(SCALING_DIR); mkdir -p $(SCALING_DIR)
 	@for executor in local ray; do for jobs in 1 2; do run=$(SCALING_DIR)/$$executor$$jobs; \
 	    start=$$(date +%s.%N); \
-	    $(BIN)/mortar-bench sweep --backends mujoco --tasks point_reach --algos ppo --seeds 2 --profile quick \
+	    $(BIN)/mortar-bench sweep --backends mujoco --tasks ball_catch --algos ppo,trpo --seeds 2 --profile quick \
 	        --executor $$executor --jobs $$jobs --out $$run/cells --cache $$run/cache --json > $$run.json || exit 1; \
 	    echo "$$executor $$jobs $$(date +%s.%N) $$start" >> $(SCALING_DIR)/times.txt; \
 	done; done
+	@# the machine's own ceiling: the same rollout alone, then two at once
+	@roll="$(BIN)/mortar-bench rollout --backend mujoco --task ball_catch --policy zoo:ppo --episodes 60 --json"; \
+	start=$$(date +%s.%N); $$roll > /dev/null; one=$$(date +%s.%N); \
+	$$roll > /dev/null & $$roll > /dev/null; wait; two=$$(date +%s.%N); \
+	echo "ceiling $$start $$one $$two" >> $(SCALING_DIR)/times.txt
 	$(BIN)/python -m mortar_bench.report.scaling $(SCALING_DIR) results/scaling.json
+	$(BIN)/python -m mortar_bench.report.projection $(SCALING_DIR) results/benchmarks/repair_speed.json \
+	    results/scaling.json results/cells
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .benchmarks

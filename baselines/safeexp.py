@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from mortar_bench.io import InputFileError, read_torch, write_atomic_bytes
+from mortar_bench.mortar import kernel
 from mortar_bench.mortar.dataset import Dataset
 from mortar_bench.mortar.predictor import HIDDEN, split_trajectories
 from mortar_bench.mortar.repair import finite_input
@@ -72,9 +73,22 @@ class SafetyLayer:
         (w0, b0), *rest = self.layers
         self._folded = [(w0 / self.in_std, b0 - (w0 / self.in_std) @ self.in_mean), *rest]
         self._bounds = list(zip(self.low.tolist(), self.high.tolist()))
+        # compiled where numba is installed and the network has the fitted shape (two hidden layers)
+        self._compiled = None
+        if kernel.AVAILABLE and len(self._folded) == 3:
+            self._compiled = tuple(np.ascontiguousarray(a, dtype=np.float64) for layer in self._folded for a in layer)
 
     def g(self, obs: np.ndarray) -> np.ndarray:
         """(constraints, act_dim) sensitivities of the next constraint values to the action."""
+        x = np.asarray(obs, float)
+        if self._compiled is not None:
+            out = np.empty(self._compiled[-1].shape[0])
+            kernel.mlp(x, *self._compiled, out)
+            return out.reshape(-1, self.act_dim)
+        return self.g_numpy(x)
+
+    def g_numpy(self, obs: np.ndarray) -> np.ndarray:
+        """The numpy reference of :meth:`g`."""
         x = np.asarray(obs, float)
         *hidden, (w, b) = self._folded
         for hw, hb in hidden:

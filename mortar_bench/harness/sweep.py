@@ -41,8 +41,8 @@ class SweepSummary:
 
 # -- what a worker runs (module level: picklable for process pools and Ray) ----------------
 
-def prepare_task(config: dict[str, Any], stage: str, cache_dir: str, fresh: bool, jobs: int = 1) -> None:
-    prepare(_config(config), Cache(cache_dir, fresh), stage, jobs)
+def prepare_task(config: dict[str, Any], stage: str, cache_dir: str, fresh: bool) -> None:
+    prepare(_config(config), Cache(cache_dir, fresh), stage)
 
 
 def cell_task(config: dict[str, Any], cache_dir: str) -> dict[str, Any]:
@@ -94,10 +94,9 @@ class LocalExecutor:
 
             self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=pool_context())
 
-    def map_unordered(self, fn: Callable, args: list[tuple], cpus: int = 1) -> Iterable[tuple[int, Any, BaseException | None]]:
-        """(index, result, error) in completion order. Jobs that want ``cpus`` > 1 run in
-        this process one after another, each with its own pool of that size."""
-        if self.pool is None or cpus > 1:
+    def map_unordered(self, fn: Callable, args: list[tuple]) -> Iterable[tuple[int, Any, BaseException | None]]:
+        """(index, result, error) in completion order."""
+        if self.pool is None:
             for i, a in enumerate(args):
                 try:
                     yield i, fn(*a), None
@@ -137,9 +136,9 @@ class RayExecutor:
             ray.init(address=address, **kwargs)
         self.remote = {}
 
-    def map_unordered(self, fn: Callable, args: list[tuple], cpus: int = 1) -> Iterable[tuple[int, Any, BaseException | None]]:
+    def map_unordered(self, fn: Callable, args: list[tuple]) -> Iterable[tuple[int, Any, BaseException | None]]:
         ray = self.ray
-        remote = self.remote.setdefault((fn, cpus), ray.remote(num_cpus=cpus, max_retries=0)(fn))
+        remote = self.remote.setdefault(fn, ray.remote(num_cpus=1, max_retries=0)(fn))
         refs = {remote.remote(*a): i for i, a in enumerate(args)}
         pending = list(refs)
         while pending:
@@ -184,11 +183,10 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
     pool = make_executor(executor, workers, address)
     try:
         for stage, group in _waves(todo):
-            # a wave with fewer jobs than workers (one policy's noise search) spreads each job's
-            # trajectories over the idle workers instead of leaving them waiting
-            jobs = max(1, workers // len(group))
-            args = [(asdict(c) | {"methods": list(c.methods)}, stage, str(cache_dir), fresh, jobs) for c in group]
-            wave = pool.map_unordered(prepare_task, args, cpus=jobs)
+            # one worker per job: spreading a small wave's trajectories over idle workers was
+            # measured slower (a pool per noise probe costs more than the probe; docs/harness.md)
+            args = [(asdict(c) | {"methods": list(c.methods)}, stage, str(cache_dir), fresh) for c in group]
+            wave = pool.map_unordered(prepare_task, args)
             for _ in tqdm(wave, total=len(args), desc=f"sweep: {stage}", unit="job", disable=not progress, leave=False):
                 pass
         args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir)) for c in todo]

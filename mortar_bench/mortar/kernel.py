@@ -7,7 +7,7 @@ arithmetic. Compiled, the whole of Algorithm 2 is one call. The numpy path in
 that both give the same actions and predictions to 1e-9.
 
 Only networks of the suite's shape (one hidden layer between the first and the output,
-``predictor.HIDDEN``) are compiled; others use numpy."""
+``predictor.HIDDEN``) are compiled; others use numpy. :func:`mlp` is SafeExp's g(s) the same way."""
 from __future__ import annotations
 
 import os
@@ -109,6 +109,26 @@ def _repair(obs, a0, w1_obs, b1, w1_act, w2, w2t, b2, w_out, b_out, psi_thres, p
     return 0, True, psi_before, psi, evals
 
 
+def _mlp(x, w1, b1, w2, b2, w3, b3, out):
+    """A 2-hidden-layer ReLU network: out = w3 relu(w2 relu(w1 x + b1) + b2) + b3."""
+    h1, h2 = np.empty(w1.shape[0]), np.empty(w2.shape[0])
+    for i in range(w1.shape[0]):
+        s = b1[i]
+        for j in range(x.shape[0]):
+            s += w1[i, j] * x[j]
+        h1[i] = s if s > 0.0 else 0.0
+    for i in range(w2.shape[0]):
+        s = b2[i]
+        for j in range(h1.shape[0]):
+            s += w2[i, j] * h1[j]
+        h2[i] = s if s > 0.0 else 0.0
+    for i in range(w3.shape[0]):
+        s = b3[i]
+        for j in range(h2.shape[0]):
+            s += w3[i, j] * h2[j]
+        out[i] = s
+
+
 if AVAILABLE:
     # reassociation lets the dot products vectorise; it moves results by ~1e-15, within the
     # 1e-9 the compiled path is held to
@@ -116,5 +136,6 @@ if AVAILABLE:
     _forward = njit(cache=True, fastmath=_FAST)(_forward)
     _gradient_sign = njit(cache=True, fastmath=_FAST)(_gradient_sign)
     repair_pair = njit(cache=True, fastmath=_FAST)(_repair)
+    mlp = njit(cache=True, fastmath=_FAST)(_mlp)
 else:  # pragma: no cover
-    repair_pair = None
+    repair_pair = mlp = None

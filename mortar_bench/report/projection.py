@@ -31,8 +31,9 @@ FAULTS = ("none", "action-noise", "obs-noise", "delay", "push")
 SEEDS, ALGOS = 3, 2
 NODES, CORES = 16, 16
 NOISE_PROBES = 6  # typical probes of the noise search (doubling from 0.05, then bisection)
-#: robosuite is not a backend yet: its step from the robosuite measurement recorded in
-#: docs/backends.md (about 400 control steps/s at 60 Hz, Panda Lift, one core); an assumption
+#: robosuite is not a backend yet: robosuite 1.5.2's own Panda Lift at 60 Hz runs about 400
+#: control steps/s on one core here, so 2.5 ms a step with a policy: an assumption, not a measurement
+#: of a mortar-bench adapter
 ROBOSUITE_STEP_US = 2500.0
 
 
@@ -43,14 +44,16 @@ def grid_cells() -> int:
     return sum(per_fault.values()) * ALGOS * 3 * SEEDS
 
 
-def measured_costs(cells: list[dict], bench: dict) -> dict[str, Any]:
-    """Seconds per step (policy + env step), per repair call per method, and per fit pair."""
+def measured_costs(cells: list[dict], bench: dict, rate_cells: list[dict] | None = None) -> dict[str, Any]:
+    """Seconds per step (policy + env step), per repair call per method, and per fit pair;
+    MORTAR's repair rate from ``rate_cells`` (the grid's cells: more tasks) when given."""
     done = [c for c in cells if c["status"] == "done"]
     step = float(np.mean([(c["methods"]["none"]["policy_time"]["mean_us"] + c["methods"]["none"]["step_time"]["mean_us"])
                           for c in done])) * 1e-6
     repair = {m: float(np.mean([c["methods"][m]["repair_time"]["mean_us"] for c in done if m in c["methods"]])) * 1e-6
               for m in ("none", "safeexp", "mortar")}
-    rate = float(np.mean([c["methods"]["mortar"]["repair_rate"] for c in done]))
+    rated = [c for c in (rate_cells or done) if c["status"] == "done" and "mortar" in c["methods"]]
+    rate = float(np.mean([c["methods"]["mortar"]["repair_rate"] for c in rated]))
     rows = repairer_rows(bench)
     monitor = repair["mortar"]  # every step pays the monitor; repaired steps pay the search
     for m in ("nm3", "nm100", "co3", "co100"):
@@ -91,11 +94,13 @@ def project(costs: dict[str, Any], mujoco_step_s: float, pybullet_step_s: float)
     return out
 
 
-def projection_table(scaling_cells: Path, bench_json: Path, speedup: float) -> str:
+def projection_table(scaling_cells: Path, bench_json: Path, speedups: dict[str, float],
+                     rate_cells: Path | None = None) -> str:
     cells = read_cells(scaling_cells)
+    rated = read_cells(rate_cells) if rate_cells is not None and Path(rate_cells).is_dir() else None
     bench = read_json(bench_json, "a pytest-benchmark JSON written by `make bench`", "Make it with: make bench",
                       keys=("benchmarks",))
-    costs = measured_costs(cells, bench)
+    costs = measured_costs(cells, bench, rated)
     # PyBullet's step relative to MuJoCo's, from the same measurement (the sweep cells are MuJoCo only)
     pybullet_factor = 1.0
     ratio = read_json(Path(bench_json).with_name("step_speed.json"), "step_speed.json of `make bench`",
@@ -108,28 +113,34 @@ def projection_table(scaling_cells: Path, bench_json: Path, speedup: float) -> s
     if means.get("mujoco") and means.get("pybullet"):
         pybullet_factor = float(np.mean(means["pybullet"]) / np.mean(means["mujoco"]))
     projected = project(costs, costs["step_s"], costs["step_s"] * pybullet_factor)
-    efficiency = speedup / 2
-    wall = projected["core_hours"] / (projected["cores"] * efficiency)
+    walls = {name: projected["core_hours"] / (projected["cores"] * speedup / 2) for name, speedup in speedups.items()}
     lines = [f"Paper-scale grid: {projected['cells']} cells × 7 methods at the `paper` profile "
              f"(5000 trajectories, 200 episodes per method) on {NODES} nodes × {CORES} cores.", "",
              "| backend | data core-h | fit core-h | evaluation core-h | total core-h |", "|---|---|---|---|---|"]
     for backend, b in projected["backends"].items():
         lines.append(f"| {backend}{' (assumed step)' if backend == 'robosuite' else ''} | {b['data_core_hours']:.0f} | "
                      f"{b['fit_core_hours']:.0f} | {b['eval_core_hours']:.0f} | {b['core_hours']:.0f} |")
-    lines += ["", f"Total {projected['core_hours']:.0f} core-hours; at the measured 2-worker efficiency "
-              f"({efficiency:.0%}) that is **{wall:.1f} h** on {projected['cores']} cores, and no less than the longest "
-              f"single job, one 5000-trajectory dataset ({projected['longest_job_hours']:.1f} h on one core), "
+    at = "; ".join(f"at the {name} 2-worker efficiency ({speedups[name] / 2:.0%}) **{wall:.1f} h**" for name, wall in walls.items())
+    lines += ["", f"Total {projected['core_hours']:.0f} core-hours on {projected['cores']} cores: {at}; and no less than "
+              f"the longest single job, one 5000-trajectory dataset ({projected['longest_job_hours']:.1f} h on one core), "
               "unless datasets are split across workers. Measured inputs: "
               f"{costs['step_s'] * 1e6:.0f} µs per MuJoCo control step (policy + env), PyBullet {pybullet_factor:.2f}× that, "
-              f"MORTAR repairs {costs['mortar_repair_rate']:.1%} of steps, repair call means (µs): "
+              f"MORTAR repairs {costs['mortar_repair_rate']:.1%} of steps (mean over "
+              f"{'the grid cells of ' + str(rate_cells) if rated else 'the scaling cells'}), repair call means (µs): "
               + ", ".join(f"{m} {v * 1e6:.0f}" for m, v in costs["repair_s"].items()) + "."]
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m mortar_bench.report.projection SCALING_CELLS BENCH_JSON SPEEDUP``."""
-    cells, bench, speedup = (sys.argv[1:] if argv is None else argv)[:3]
-    sys.stdout.write(projection_table(Path(cells), Path(bench), float(speedup)))
+    """``python -m mortar_bench.report.projection SCALING_DIR BENCH_JSON SCALING_JSON [GRID_CELLS]``:
+    costs from the 1-worker local run's cells, efficiencies from both executors' measured 2-worker
+    speed-ups, MORTAR's repair rate from the grid's cells when given."""
+    args = sys.argv[1:] if argv is None else argv
+    folder, bench, scaling = args[:3]
+    grid = Path(args[3]) if len(args) > 3 else None
+    speedups = read_json(scaling, "the scaling summary of `make scaling`", "Make it with: make scaling",
+                         keys=("speedup_2_vs_1",))["speedup_2_vs_1"]
+    sys.stdout.write(projection_table(Path(folder) / "local1" / "cells", Path(bench), speedups, grid))
     return 0
 
 

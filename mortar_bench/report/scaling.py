@@ -13,9 +13,15 @@ from mortar_bench.io import read_json, write_atomic
 
 def measure(folder: Path) -> dict[str, Any]:
     """``folder/times.txt`` lines ``EXECUTOR WORKERS END START`` and each run's cell files."""
-    runs = []
+    runs, ceiling = [], None
     for line in (folder / "times.txt").read_text().split("\n"):
         if not line.strip():
+            continue
+        if line.startswith("ceiling"):
+            _, start, one, two = (float(x) if i else x for i, x in enumerate(line.split()))
+            # two copies of a one-process job at once, against one alone: what 2 workers can reach here
+            ceiling = {"one_process_seconds": one - start, "two_processes_seconds": two - one,
+                       "speedup_ceiling": 2 * (one - start) / (two - one)}
             continue
         executor, workers, end, start = line.split()
         cells = read_cells(folder / f"{executor}{workers}" / "cells")
@@ -25,8 +31,8 @@ def measure(folder: Path) -> dict[str, Any]:
     by = {(r["executor"], r["workers"]): r["wall_seconds"] for r in runs}
     speedup = {e: by[(e, 1)] / by[(e, 2)] for e in ("local", "ray") if (e, 1) in by and (e, 2) in by}
     machine = next(iter(read_cells(folder / f"{runs[0]['executor']}{runs[0]['workers']}" / "cells")), {}).get("machine")
-    return {"runs": runs, "speedup_2_vs_1": speedup, "machine": machine,
-            "command": "make scaling (mortar-bench sweep --backends mujoco --tasks point_reach --algos ppo "
+    return {"runs": runs, "speedup_2_vs_1": speedup, "ceiling": ceiling, "machine": machine,
+            "command": "make scaling (mortar-bench sweep --backends mujoco --tasks ball_catch --algos ppo,trpo "
                        "--seeds 2 --profile quick --executor E --jobs N, each from an empty cache)"}
 
 
@@ -37,6 +43,11 @@ def scaling_table(path: str | Path) -> str:
     for r in data["runs"]:
         lines.append(f"| {r['executor']} | {r['workers']} | {r['done']}/{r['cells']} | {r['wall_seconds'] / 60:.1f} min | "
                      f"{base[r['executor']] / r['wall_seconds']:.2f}× |")
+    ceiling = data.get("ceiling")
+    if ceiling:
+        lines.append(f"\nThe machine's own ceiling in the same session: one rollout alone {ceiling['one_process_seconds']:.1f} s, "
+                     f"two at once {ceiling['two_processes_seconds']:.1f} s, so 2 workers can reach "
+                     f"{ceiling['speedup_ceiling']:.2f}× at most.")
     return "\n".join(lines) + "\n"
 
 

@@ -72,3 +72,15 @@ def _predictor_file(folder):
     from tests.mortar.synthetic import synthetic_dataset
 
     return fit(synthetic_dataset(trajectories=20, length=5), max_epochs=1).save(folder / "predictor.pt")
+
+
+def test_compiled_g_matches_numpy():
+    from mortar_bench.mortar import kernel
+    from tests.repairers.test_conformance import random_safety_layer
+
+    layer = random_safety_layer()
+    assert (layer._compiled is not None) == kernel.AVAILABLE
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        obs = rng.normal(0, 0.5, TASK.obs_dim).astype(np.float32)
+        np.testing.assert_allclose(layer.g(obs), layer.g_numpy(obs), rtol=0, atol=1e-9)

@@ -82,7 +82,7 @@ def test_a_lost_worker_leaves_its_cell_unwritten(tmp_path, monkeypatch):
     class FakeExecutor:
         lost_errors = (Lost,)
 
-        def map_unordered(self, fn, args, cpus=1):
+        def map_unordered(self, fn, args):
             for i, a in enumerate(args):
                 if fn is sweep_module.prepare_task:
                     yield i, None, None
