@@ -308,6 +308,12 @@ def write_report(folder: Path, out: Path) -> list[Path]:
          "of unsafe test pairs safe; otherwise no significant change. Diagnostics are means over the row's seeds."),
         "### Aggregates", aggregates(baseline, rq2) if baseline else "–\n",
     ]
+    variants = _methods_present(cells, ("none", "mortar", "mortar+"))
+    if "mortar+" in variants:
+        sections += ["## MORTAR variants", comparison_table(baseline, variants, paper=False),
+                     "`mortar+` takes ε and the iteration count chosen per cell on validation seeds (disjoint from the "
+                     "evaluation seeds) among (0.1, 3), (0.1, 10), (0.3, 3), (0.3, 10), the paper's first; the choices "
+                     "and their validation success are in each cell file under `pipeline.bim_settings`."]
     if len(rq3) > 2:
         sections += ["## RQ3: optimisers for MORTAR's repair problem", comparison_table(baseline, rq3),
                      timing_table(baseline, rq3)]
