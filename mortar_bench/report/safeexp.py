@@ -2,10 +2,10 @@
 c(s′) ≈ c(s) + g(s)ᵀa and of the change c(s′) − c(s) that g(s)ᵀa alone must explain."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from mortar_bench.io import read_json, write_atomic
+from mortar_bench.io import read_json
+from mortar_bench.report.tables import table_command
 
 DEFAULT_DIR = Path("results/safeexp")
 
@@ -24,13 +24,7 @@ def safeexp_table(folder: str | Path = DEFAULT_DIR) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m mortar_bench.report.safeexp [DIR [OUT.md]]``."""
-    args = sys.argv[1:] if argv is None else argv
-    table = safeexp_table(args[0] if args else DEFAULT_DIR)
-    if len(args) > 1:
-        write_atomic(args[1], "# SafeExp fit, held-out transitions\n\n" + table)
-    else:
-        sys.stdout.write(table)
-    return 0
+    return table_command(safeexp_table, DEFAULT_DIR, "SafeExp fit, held-out transitions", argv)
 
 
 if __name__ == "__main__":

@@ -4,10 +4,10 @@ beside the paper's RQ3 timings. The paper's figures are whole control steps in I
 quantity is the ratio to MORTAR, which the table gives for both."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from mortar_bench.io import read_json, write_atomic
+from mortar_bench.io import read_json
+from mortar_bench.report.tables import table_command
 
 #: ms per control step, paper Table 5 (RQ3), policy and simulator included
 PAPER_MS = {"mortar": 8.8, "nm3": 10.9, "nm100": 28.1, "co3": 8.8, "co100": 18.2}
@@ -52,14 +52,7 @@ def repairer_speed_table(path: str | Path = DEFAULT_JSON) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m mortar_bench.report.speed [JSON [OUT.md]]``: what ``make bench`` runs."""
-    args = sys.argv[1:] if argv is None else argv
-    source = Path(args[0]) if args else DEFAULT_JSON
-    table = repairer_speed_table(source)
-    if len(args) > 1:
-        write_atomic(args[1], "# Repair cost per step\n\n" + table)
-    else:
-        sys.stdout.write(table)
-    return 0
+    return table_command(repairer_speed_table, DEFAULT_JSON, "Repair cost per step", argv)
 
 
 if __name__ == "__main__":

@@ -30,11 +30,11 @@ def one_core():
     torch.set_num_threads(threads)
 
 
-def _pair(repairer, want_evals):
+def _pair(repairer, want_evals, obs_dim=OBS_DIM):
     """An (obs, action) pair whose repair takes ``want_evals`` model evaluations."""
     rng = np.random.default_rng(0)
     for _ in range(100_000):
-        obs = rng.normal(0, 0.5, OBS_DIM)
+        obs = rng.normal(0, 0.5, obs_dim)
         obs[0] = rng.uniform(-1.5, 1.0)
         act = rng.uniform(-1, 1, 3)
         if repairer.repair(obs, act)[1]["model_evals"] == want_evals:

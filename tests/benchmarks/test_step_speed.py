@@ -99,17 +99,6 @@ def task_predictors():
             for t in TASKS.values()}
 
 
-def _pair_needing(repairer, obs_dim, evals):
-    rng = np.random.default_rng(0)
-    for _ in range(100_000):
-        obs = rng.normal(0, 0.5, obs_dim)
-        obs[0] = rng.uniform(-1.5, 1.0)
-        act = rng.uniform(-1, 1, 3)
-        if repairer.repair(obs, act)[1]["model_evals"] == evals:
-            return obs, act
-    raise AssertionError(f"no pair needing {evals} evaluations")
-
-
 def _median_call(fn, args, rounds=7, number=500) -> float:
     times = []
     for _ in range(rounds):
@@ -124,6 +113,7 @@ def _median_call(fn, args, rounds=7, number=500) -> float:
 @pytest.mark.parametrize("task", list(TASKS))
 def test_repair_relative_to_the_step(benchmark, backend, task, task_predictors):
     from mortar_bench.mortar import MortarRepairer
+    from tests.benchmarks.test_repair_speed import _pair
 
     env = mortar_bench.make(task, backend=backend)
     hold = np.zeros(3, np.float32)
@@ -141,7 +131,7 @@ def test_repair_relative_to_the_step(benchmark, backend, task, task_predictors):
     fast = task_predictors[task]
     repairer, reference = MortarRepairer(fast), MortarRepairer(fast, compiled=False)
     dim = TASKS[task].obs_dim
-    repaired_pair, monitor_pair = _pair_needing(reference, dim, 5), _pair_needing(reference, dim, 1)
+    repaired_pair, monitor_pair = _pair(reference, 5, dim), _pair(reference, 1, dim)
     repaired, monitor = _median_call(repairer.repair, repaired_pair), _median_call(repairer.repair, monitor_pair)
     numpy_repaired = _median_call(reference.repair, repaired_pair)
     benchmark.extra_info.update(
