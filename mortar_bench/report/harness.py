@@ -174,9 +174,9 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
         elif ori["rate"] >= 0.95:
             reading = "Ori at ceiling"
         elif step < 0.05:
-            reading = "BIM step too small for M"
+            reading = "no significant change; BIM step < 5 % of M's spread"
         elif missed > 0.3:
-            reading = "monitor misses unsafe pairs"
+            reading = "no significant change; monitor misses > 30 % of unsafe pairs"
         else:
             reading = "no significant change"
         lines.append("| " + " | ".join([key[0], key[1], POLICY_LABELS.get(key[2], key[2]), key[3], key[4],
@@ -304,8 +304,10 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         "### Targets", targets(baseline),
         "### Where MORTAR helps, and why", where_and_why(baseline),
         ("The reading takes the first that applies: a significant change (exact McNemar, 95 %); Ori already at "
-         "0.95 or more; one BIM step moving M by less than 5 % of its spread; the monitor calling more than 30 % "
-         "of unsafe test pairs safe; otherwise no significant change. Diagnostics are means over the row's seeds."),
+         "0.95 or more; otherwise no significant change, with the first diagnostic that stands out: one BIM step "
+         "moving M by less than 5 % of its spread, or the monitor calling more than 30 % of unsafe test pairs safe. "
+         "A diagnostic beside a null result is a lead, not a cause: where `mortar+` ran, larger or more BIM steps "
+         "chosen on validation seeds did not beat the paper's. Diagnostics are means over the row's seeds."),
         "### Aggregates", aggregates(baseline, rq2) if baseline else "–\n",
     ]
     variants = _methods_present(cells, ("none", "mortar", "mortar+"))

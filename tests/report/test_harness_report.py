@@ -70,7 +70,7 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     why = {line.split(" | ")[0].strip("| "): line for line in report.split("### Where MORTAR helps")[1].split("The reading")[0].splitlines()
            if line.startswith("| mujoco") or line.startswith("| pybullet")}
     assert "+6 −0 (0.031)" in why["mujoco"] and why["mujoco"].endswith("| gain |")
-    assert why["pybullet"].endswith("| BIM step too small for M |")
+    assert why["pybullet"].endswith("| no significant change; BIM step < 5 % of M's spread |")
     for heading in ("## RQ1", "## RQ2", "### Per-step time", "### Aggregates", "## Across simulators",
                     "## Fault: delay", "## Failed cells", "## Plots"):
         assert heading in report
