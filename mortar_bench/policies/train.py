@@ -15,8 +15,23 @@ from mortar_bench.policies.hyperparams import check_algo, hyperparameters
 
 CHECKPOINT_EVERY = 50_000  # environment steps
 SUCCESS_WINDOW = 100  # training episodes behind the early-stop success rate
-STOP_EVAL_EPISODES = 20  # deterministic episodes that confirm an early stop
+STOP_EVAL_EPISODES = 50  # deterministic episodes that confirm an early stop
 STOP_EVAL_SEED = 10_000  # their first seed, apart from the zoo's evaluation seeds 0..99
+#: an early stop needs the one-sided 95 % Clopper–Pearson lower bound of those episodes' success
+#: to reach the target. A policy of true success 0.89 confirms a 0.9 target with probability
+#: 0.02 under this rule (49 of 50 needed), against 0.62 under the earlier one (18 of 20 episodes);
+#: one of true success 0.97 still stops early with probability 0.56
+STOP_CONFIDENCE = 0.95
+STOP_RULE = (f"{STOP_EVAL_EPISODES} deterministic episodes from seed {STOP_EVAL_SEED}; stop when the one-sided "
+             f"{STOP_CONFIDENCE:.0%} Clopper–Pearson lower bound of their standard-spec success reaches stop_at_success")
+
+
+def stop_confirmed(successes: int, episodes: int, target: float) -> bool:
+    """STOP_RULE: the one-sided lower confidence bound of the success rate reaches ``target``."""
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(successes), int(episodes)).proportion_ci(2 * STOP_CONFIDENCE - 1, method="exact")
+    return ci.low >= target
 
 
 def algorithm_class(algo: str):
@@ -161,6 +176,7 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
         episodes = run_episodes(eval_env, act, STOP_EVAL_EPISODES, seed=STOP_EVAL_SEED)
         return summarise(episodes)["standard"]["success_rate"]
 
+
     class Progress(BaseCallback):
         def _on_training_start(self) -> None:
             self.bar = tqdm(total=total, initial=self.model.num_timesteps, desc=f"{algo} {task}@{backend}",
@@ -184,7 +200,8 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
             run.log_progress({"timesteps": int(self.model.num_timesteps), "wall_seconds": round(elapsed, 1),
                               "train_success": success, "deterministic_success": confirmed,
                               "episode_return": float(np.mean(returns)) if returns else None})
-            return not (confirmed is not None and confirmed >= stop_at)
+            return not (confirmed is not None and stop_confirmed(round(confirmed * STOP_EVAL_EPISODES),
+                                                                 STOP_EVAL_EPISODES, stop_at))
 
         def _on_training_end(self) -> None:
             self.bar.close()
@@ -200,4 +217,4 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
     venv.close()
     return {"run_dir": str(run.folder), "policy": str(final), "timesteps": int(model.num_timesteps),
             "wall_seconds": wall, "stopped_early": stopped_early, "resumed_at": resumed_at, "hyperparameters": hp,
-            "seed": seed, "n_envs": n_envs}
+            "seed": seed, "n_envs": n_envs, "stop_rule": STOP_RULE if stop_at is not None else None}

@@ -161,7 +161,7 @@ def add_to_zoo(run: dict[str, Any], backend: str, task: str, algo: str, evaluati
     row = {
         "algo": algo, "backend": backend, "task": task, "timesteps": run["timesteps"],
         "wall_seconds": round(run["wall_seconds"], 1), "stopped_early": run["stopped_early"],
-        "resumed_at": run.get("resumed_at", []),
+        "stop_rule": run.get("stop_rule"), "resumed_at": run.get("resumed_at", []),
         "seed": run["seed"], "n_envs": run["n_envs"],
         "hyperparameters": hp["file"], "hyperparameters_version": hp["version"],
         "file": f"{name}.zip", "sha256": sha256(ZOO / f"{name}.zip"),

@@ -44,8 +44,20 @@ def test_training_stops_once_successful_and_resume_keeps_it_stopped(tmp_path, mo
     curve = [json.loads(line) for line in (tmp_path / "run" / "progress.jsonl").read_text().splitlines()]
     assert curve[-1]["train_success"] is not None and curve[-1]["timesteps"] == run["timesteps"]
     assert curve[-1]["deterministic_success"] is not None  # the stop was confirmed without noise
+    assert run["stop_rule"] == train_module.STOP_RULE
+
     again = train("mujoco", "point_reach", "ppo", steps=8192, n_envs=1, run_dir=tmp_path / "run", resume=True)
     assert again["timesteps"] == run["timesteps"] and again["resumed_at"] == []  # nothing was trained
+
+
+def test_an_early_stop_needs_the_lower_confidence_bound_to_clear_the_target():
+    """50 episodes at 49/50 clear a 0.9 target (lower bound 0.91); 48/50 do not (0.88), though
+    their rate 0.96 would have under the old rule; a target of 0 is always cleared."""
+    from mortar_bench.policies.train import STOP_EVAL_EPISODES, stop_confirmed
+
+    assert STOP_EVAL_EPISODES == 50
+    assert stop_confirmed(49, 50, 0.9) and not stop_confirmed(48, 50, 0.9)
+    assert stop_confirmed(0, 2, 0.0) and not stop_confirmed(2, 2, 0.9)
 
 
 def test_numpy_actor_matches_sb3_deterministic_actions(tiny_run):
