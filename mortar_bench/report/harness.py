@@ -14,6 +14,9 @@ from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, 
                                        pooled, timing_table)
 
 RQ2_METHODS = ("none", "safeexp", "mortar")
+#: one colour per method in every plot
+COLOURS = {"none": "C0", "safeexp": "C1", "mortar": "C2", "mortar+": "C3", "nm3": "C4", "nm100": "C5", "co3": "C6",
+           "co100": "C7"}
 REPAIR_NOTE = ("Share of steps repaired; in brackets, of the repaired steps, the share whose repaired action the "
                "method's own model predicts safe (M ≥ ψ_thres for MORTAR and the optimisers; for SafeExp the "
                "linearised constraint, whose projection lands on the boundary itself and, by the 1e-8 in its "
@@ -227,7 +230,7 @@ def _plot_success(groups: dict[tuple, dict], methods: list[str], path: Path) -> 
                     ys.append(s["rate"])
                     err[0].append(s["rate"] - s["low"])
                     err[1].append(s["high"] - s["rate"])
-            ax.bar(xs, ys, width, yerr=err, capsize=2, label=LABELS.get(m, m))
+            ax.bar(xs, ys, width, yerr=err, capsize=2, label=LABELS.get(m, m), color=COLOURS.get(m))
         ax.set_xticks(range(len(keys)))
         ax.set_xticklabels([f"{k[1]}\n{POLICY_LABELS.get(k[2], k[2])} {k[3]}" for k in keys], fontsize=7)
         ax.set_title(f"{panel[0]}, fault: {panel[1]}", fontsize=9)
@@ -252,7 +255,7 @@ def _plot_repair_time(cells: list[dict], methods: list[str], path: Path) -> Path
         if not curves:
             continue
         q = np.median(np.asarray(curves), axis=0)  # the median cell's quantile curve
-        ax.plot(np.maximum(q, 0.1), np.linspace(0, 1, q.size), label=LABELS.get(m, m))
+        ax.plot(np.maximum(q, 0.1), np.linspace(0, 1, q.size), label=LABELS.get(m, m), color=COLOURS.get(m))
     ax.set_xscale("log")
     ax.set_xlabel("repair call per control step (µs, log scale)")
     ax.set_ylabel("fraction of steps")
