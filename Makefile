@@ -10,7 +10,7 @@ BIN    := $(VENV)/bin
 
 RQ1_TRAJECTORIES ?= 2000
 
-.PHONY: setup demo test bench report rq1 alpha safeexp scaling clean
+.PHONY: setup demo test bench report rq1 alpha safeexp scaling grid clean
 
 $(BIN)/mortar-bench: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mortar-bench needs Python 3.11 (set PYTHON=...)"; exit 2; }
@@ -96,6 +96,18 @@ scaling: setup
 	$(BIN)/python -m mortar_bench.report.scaling $(SCALING_DIR) results/scaling.json
 	$(BIN)/python -m mortar_bench.report.projection $(SCALING_DIR) results/benchmarks/repair_speed.json \
 	    results/scaling.json results/cells
+
+# The committed grid (results/cells/, results/REPORT.md): one backend x task at a time so that cells
+# land progressively; finished cells are skipped, so an interrupted run resumes where it stopped.
+GRID_BACKENDS ?= mujoco pybullet
+GRID_FAULTS ?= none action-noise
+GRID_TASKS ?= point_reach cube_stack peg_in_hole ball_balance ball_catch
+grid: setup
+	@for fault in $(GRID_FAULTS); do for backend in $(GRID_BACKENDS); do for task in $(GRID_TASKS); do \
+	    $(BIN)/mortar-bench sweep --backends $$backend --tasks $$task --algos ppo,trpo --faults $$fault \
+	        --seeds 3 --profile standard --out results/cells; \
+	done; done; done
+	$(BIN)/mortar-bench report results/cells --out results
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .benchmarks
