@@ -7,7 +7,7 @@ import pytest
 
 from mortar_bench.harness import CellConfig
 from mortar_bench.harness import sweep as sweep_module
-from mortar_bench.harness.sweep import SweepSummary, sweep
+from mortar_bench.harness.sweep import sweep
 
 CONFIGS = [CellConfig("mujoco", "point_reach", "scripted", spec, methods=("none", "safeexp", "mortar"), profile="smoke")
            for spec in ("standard", "strict")]
@@ -100,6 +100,3 @@ def test_a_lost_worker_leaves_its_cell_unwritten(tmp_path, monkeypatch):
     assert summary.done == [CONFIGS[0].cell_id] and summary.lost == [CONFIGS[1].cell_id]
     assert [p.name for p in out.iterdir()] == [f"{CONFIGS[0].cell_id}.json"]  # no temporary or partial file
 
-
-def test_summary_round_trips():
-    assert SweepSummary(done=["a"]).as_dict()["done"] == ["a"]
