@@ -55,6 +55,7 @@ class BackendNotInstalledError(ImportError):
 BUILTIN_BACKENDS: tuple[BackendEntry, ...] = (
     BackendEntry("mujoco", "mortar_bench.backends.mujoco:MujocoBackend", ("mujoco",), "mujoco"),
     BackendEntry("pybullet", "mortar_bench.backends.pybullet:PybulletBackend", ("pybullet",), "pybullet"),
+    BackendEntry("robosuite", "mortar_bench.backends.robosuite:RobosuiteBackend", ("robosuite",), "robosuite"),
 )
 
 _registered: dict[str, BackendEntry] = {}

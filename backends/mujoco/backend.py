@@ -8,17 +8,19 @@ import mujoco
 import numpy as np
 
 from mortar_bench.backends.base import Backend, SimulationError
-from mortar_bench.backends.mujoco.control import NULL_SPACE_GAIN, ORIENTATION_GAIN, dls_step, orientation_error
+from mortar_bench.backends.mujoco.control import (
+    NULL_SPACE_GAIN, ORIENTATION_GAIN, dls_step, orientation_error, solve_pose_ik,
+)
 from mortar_bench.backends.mujoco.scene import build_scene
+from mortar_bench.backends.mujoco.state import StateReader
 from mortar_bench.backends.panda import ARM_DOF, HAND_DOWN, READY_JOINTS
-from mortar_bench.tasks.spec import BodyState, Command, InitialState, SimState, TaskSpec
+from mortar_bench.tasks.spec import Command, InitialState, SimState, TaskSpec
 
 #: the arm servos' kv/kp (450/4500, 350/3500, 200/2000 in panda.xml)
 SERVO_LAG = 0.1
-_IK_ITERATIONS = 200
+_ARM_INDEX = np.arange(ARM_DOF)
 # enum members read once: an attribute look-up through mujoco's enum type costs more than the call
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
-_SITE, _BODY = int(mujoco.mjtObj.mjOBJ_SITE), int(mujoco.mjtObj.mjOBJ_BODY)
 
 
 class MujocoBackend(Backend):
@@ -42,10 +44,10 @@ class MujocoBackend(Backend):
         self._mocap = {o.name: m.body_mocapid[self._bodies[o.name]] for o in task.objects
                        if m.body_mocapid[self._bodies[o.name]] >= 0}
         self._grasps = [m.equality(f"grasp_{o.name}").id for o in task.objects if o.attachment == "grasp"]
+        self._reader = StateReader(m, self.data, self._tcp, self._bodies, tuple(self._finger_qpos))
         self._jacp = np.zeros((3, m.nv))
         self._jacr = np.zeros((3, m.nv))
         self._jac = np.zeros((6, ARM_DOF))
-        self._vel6 = np.zeros(6)
         self._err = np.zeros(6)
         self._low = np.array(task.workspace_low)
         self._high = np.array(task.workspace_high)
@@ -69,21 +71,8 @@ class MujocoBackend(Backend):
         """Arm joints putting the TCP at ``tcp`` with the hand down (cached per target)."""
         key = tuple(np.round(tcp, 9))
         if key not in self._ik_cache:
-            d = self.data
-            d.qpos[:ARM_DOF] = self._q_rest
-            for _ in range(_IK_ITERATIONS):
-                mujoco.mj_kinematics(self.model, d)
-                mujoco.mj_comPos(self.model, d)
-                err = self._pose_error(tcp)
-                err[3:] /= ORIENTATION_GAIN
-                if np.linalg.norm(err) < 1e-5:
-                    break
-                # no null-space pull here: the ready pose seeds the solve instead
-                dq = dls_step(self._jacobian(), err, np.zeros(ARM_DOF))
-                d.qpos[:ARM_DOF] = np.clip(d.qpos[:ARM_DOF] + dq, self._q_low, self._q_high)
-            else:
-                raise ValueError(f"TCP start {tcp} is unreachable with the hand pointing down (error {np.linalg.norm(err):.3g})")
-            self._ik_cache[key] = d.qpos[:ARM_DOF].copy()
+            self._ik_cache[key] = solve_pose_ik(self.model, self.data, self._tcp, tcp, HAND_DOWN, self._q_rest,
+                                                self._q_low, self._q_high, _ARM_INDEX, _ARM_INDEX)
         return self._ik_cache[key]
 
     # -- Backend interface -------------------------------------------------------------
@@ -153,14 +142,4 @@ class MujocoBackend(Backend):
         self.data.qvel[adr:adr + 3] += np.asarray(delta_velocity, float)
 
     def read(self) -> SimState:
-        m, d = self.model, self.data
-        vel = self._vel6
-        mujoco.mj_objectVelocity(m, d, _SITE, self._tcp, vel, 0)
-        tcp_vel = vel[3:].copy()
-        bodies = {}
-        for name, bid in self._bodies.items():
-            mujoco.mj_objectVelocity(m, d, _BODY, bid, vel, 0)
-            bodies[name] = BodyState(d.xpos[bid].copy(), d.xquat[bid].copy(), vel[3:].copy())
-        width = float(d.qpos[self._finger_qpos[0]] + d.qpos[self._finger_qpos[1]])
-        return SimState(time=float(d.time), tcp_pos=d.site_xpos[self._tcp].copy(), tcp_vel=tcp_vel,
-                        finger_width=width, bodies=bodies)
+        return self._reader.read()

@@ -30,3 +30,29 @@ def dls_step(jacobian: np.ndarray, task_error: np.ndarray, posture: np.ndarray) 
     solved = np.empty(6)
     mujoco.mju_cholSolve(solved, gram, rhs)
     return jacobian.T @ solved + posture
+
+
+def solve_pose_ik(model: mujoco.MjModel, data: mujoco.MjData, site: int, position: np.ndarray,
+                  rotation: np.ndarray, seed: np.ndarray, low: np.ndarray, high: np.ndarray,
+                  qpos_index: np.ndarray, dof_index: np.ndarray, iterations: int = 200) -> np.ndarray:
+    """Arm joints (at ``qpos_index``) putting ``site`` at ``position`` with frame ``rotation``,
+    by damped least squares from ``seed``; leaves them in ``data.qpos``. Shared by every
+    adapter that runs on MuJoCo, whatever its robot model's naming.
+
+    Raises ``ValueError`` when the pose is out of reach: a task's start must be reachable."""
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    jac, err = np.zeros((6, len(dof_index))), np.zeros(6)
+    data.qpos[qpos_index] = seed
+    for _ in range(iterations):
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        err[:3] = position - data.site_xpos[site]
+        err[3:] = orientation_error(data.site_xmat[site].reshape(3, 3), rotation)
+        if np.linalg.norm(err) < 1e-5:
+            return data.qpos[qpos_index].copy()
+        mujoco.mj_jacSite(model, data, jacp, jacr, site)
+        jac[:3], jac[3:] = jacp[:, dof_index], jacr[:, dof_index]
+        # no null-space pull here: the seed pose shapes the solution instead
+        dq = dls_step(jac, err, np.zeros(len(dof_index)))
+        data.qpos[qpos_index] = np.clip(data.qpos[qpos_index] + dq, low, high)
+    raise ValueError(f"TCP start {position} is unreachable with the hand pointing down (error {np.linalg.norm(err):.3g})")

@@ -2,7 +2,8 @@
 
 Run with ``make bench`` (pytest-benchmark). Targets: MuJoCo >= 1500 control steps/s with
 adapter overhead <= 25 % of a step (foundation issue); PyBullet >= 1000 steps/s with
-overhead <= 30 % (PyBullet issue). One core, hold action, from the same reset state."""
+overhead <= 30 % (PyBullet issue); robosuite >= 300 steps/s, against robosuite's own
+``step`` (its controller included), overhead <= 25 %. One core, hold action, from the same reset state."""
 import copy
 import time
 from typing import Callable
@@ -16,7 +17,7 @@ from tests.conftest import INSTALLED_BACKENDS
 
 STEPS = 299  # one episode less its last step, so no reset or rtamt inside the timing
 ROUNDS = 15
-TARGETS = {"mujoco": (1500, 0.25), "pybullet": (1000, 0.30)}
+TARGETS = {"mujoco": (1500, 0.25), "pybullet": (1000, 0.30), "robosuite": (300, 0.25)}
 
 
 def _raw_stepper(env) -> Callable[[], None]:
@@ -36,6 +37,9 @@ def _raw_stepper(env) -> Callable[[], None]:
                 pybullet.stepSimulation(physicsClientId=client)
 
         return step
+    if env.backend_name == "robosuite":  # robosuite's own step, its OSC controller included
+        robosuite_env, action = env.backend.env, env.backend._action.copy()
+        return lambda: robosuite_env.step(action)
     raise NotImplementedError(f"no raw-physics baseline for backend {env.backend_name!r}")
 
 
