@@ -39,6 +39,7 @@ bench: setup
 	    mv results/benchmarks/$$name.json.tmp results/benchmarks/$$name.json; \
 	done; \
 	$(BIN)/python -m mortar_bench.report.speed results/benchmarks/repair_speed.json results/benchmarks/repairers.md; \
+	$(BIN)/python -m mortar_bench.step_profile --out results/benchmarks/step_profile.md || status=1; \
 	exit $$status
 
 # Cross-backend table (results/backends.md, .json), with the speed figures of the last `make bench`.

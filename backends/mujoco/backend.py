@@ -120,26 +120,31 @@ class MujocoBackend(Backend):
         dq = dls_step(self._jacobian(), error, NULL_SPACE_GAIN * (self._q_rest - q))
         d.ctrl[:ARM_DOF] = np.minimum(np.maximum(q + dq, self._q_low), self._q_high)
         d.ctrl[ARM_DOF:ARM_DOF + 2] = command.finger_width / 2
-        if command.release and self._grasps:
+        if command.release and self._grasps and d.eq_active[self._grasps[0]]:
             d.eq_active[self._grasps] = 0
+            mujoco.mj_step1(self.model, d)  # mj_step1 built the constraints: rebuild them without the grasp
 
     def advance(self) -> None:
         m, d = self.model, self.data
         warning = d.warning[_BADQACC]
         warnings_before = warning.number
-        mujoco.mj_step(m, d, nstep=self.substeps)
+        # A period ends on mj_step1 (positions and velocities of its last state: what reads
+        # and the next command need) and the next one starts with mj_step2 (actuation and
+        # integration, with the command just applied). n mj_steps, split where they join,
+        # compute the same as before without refreshing the kinematics after every period.
+        mujoco.mj_step2(m, d)
+        if self.substeps > 1:
+            mujoco.mj_step(m, d, nstep=self.substeps - 1)
+        mujoco.mj_step1(m, d)
         if warning.number != warnings_before or not math.isfinite(d.qpos.sum()):  # NaN or inf anywhere
             raise SimulationError(f"MuJoCo rejected the accelerations at t = {d.time:.3f} s (unstable simulation)")
-        # mj_step leaves kinematics one substep old; refresh so reads match qpos/qvel.
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_comVel(m, d)
 
     def push(self, name: str, delta_velocity) -> None:
         if name not in self._free_qvel:
             raise ValueError(f"{name!r} is not a free object of {self.task.name}; free: {', '.join(self._free_qvel)}")
         adr = self._free_qvel[name]
         self.data.qvel[adr:adr + 3] += np.asarray(delta_velocity, float)
+        mujoco.mj_step1(self.model, self.data)  # the velocity-dependent terms of the new velocity
 
     def read(self) -> SimState:
         return self._reader.read()
