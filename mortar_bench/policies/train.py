@@ -18,12 +18,14 @@ SUCCESS_WINDOW = 100  # training episodes behind the early-stop success rate
 STOP_EVAL_EPISODES = 50  # deterministic episodes that confirm an early stop
 STOP_EVAL_SEED = 10_000  # their first seed, apart from the zoo's evaluation seeds 0..99
 #: an early stop needs the one-sided 95 % Clopper–Pearson lower bound of those episodes' success
-#: to reach the target. A policy of true success 0.89 confirms a 0.9 target with probability
+#: to reach the zoo's target, ``confirm_success`` (0.9; not ``stop_at_success``, 0.95, which no
+#: 50 episodes can confirm: 50 of 50 give a bound of 0.94). A policy of true success 0.89
+#: confirms a 0.9 target with probability
 #: 0.02 under this rule (49 of 50 needed), against 0.62 under the earlier one (18 of 20 episodes);
 #: one of true success 0.97 still stops early with probability 0.56
 STOP_CONFIDENCE = 0.95
 STOP_RULE = (f"{STOP_EVAL_EPISODES} deterministic episodes from seed {STOP_EVAL_SEED}; stop when the one-sided "
-             f"{STOP_CONFIDENCE:.0%} Clopper–Pearson lower bound of their standard-spec success reaches stop_at_success")
+             f"{STOP_CONFIDENCE:.0%} Clopper–Pearson lower bound of their standard-spec success reaches confirm_success")
 
 
 def stop_confirmed(successes: int, episodes: int, target: float) -> bool:
@@ -150,7 +152,7 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
     else:
         model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **hp["model"])
     start = time.perf_counter()
-    stop_at = hp.get("stop_at_success")
+    stop_at, confirm_at = hp.get("stop_at_success"), hp["confirm_success"]
 
     def training_success() -> float | None:
         """Success (the env's default, standard spec) of the last training episodes, stochastic actions."""
@@ -201,7 +203,7 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
                               "train_success": success, "deterministic_success": confirmed,
                               "episode_return": float(np.mean(returns)) if returns else None})
             return not (confirmed is not None and stop_confirmed(round(confirmed * STOP_EVAL_EPISODES),
-                                                                 STOP_EVAL_EPISODES, stop_at))
+                                                                 STOP_EVAL_EPISODES, confirm_at))
 
         def _on_training_end(self) -> None:
             self.bar.close()

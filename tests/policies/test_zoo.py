@@ -34,7 +34,8 @@ def test_training_stops_once_successful_and_resume_keeps_it_stopped(tmp_path, mo
     from mortar_bench.policies import train as train_module
 
     hp = train_module.hyperparameters("ppo", "point_reach")
-    monkeypatch.setattr(train_module, "hyperparameters", lambda algo, task: {**hp, "stop_at_success": 0.0})
+    monkeypatch.setattr(train_module, "hyperparameters",
+                        lambda algo, task: {**hp, "stop_at_success": 0.0, "confirm_success": 0.0})
     monkeypatch.setattr(train_module, "CHECKPOINT_EVERY", 512)
     monkeypatch.setattr(train_module, "SUCCESS_WINDOW", 1)
     monkeypatch.setattr(train_module, "STOP_EVAL_EPISODES", 2)
@@ -58,6 +59,20 @@ def test_an_early_stop_needs_the_lower_confidence_bound_to_clear_the_target():
     assert STOP_EVAL_EPISODES == 50
     assert stop_confirmed(49, 50, 0.9) and not stop_confirmed(48, 50, 0.9)
     assert stop_confirmed(0, 2, 0.0) and not stop_confirmed(2, 2, 0.9)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "trpo"])
+def test_the_shipped_stop_rule_can_stop(algo):
+    """A flawless confirmation stops every task's run early: confirming stop_at_success (0.95)
+    itself could not (50 of 50 give a lower bound of 0.94), so no run ever stopped."""
+    from mortar_bench.policies.hyperparams import hyperparameters
+    from mortar_bench.policies.train import STOP_EVAL_EPISODES, stop_confirmed
+    from mortar_bench.tasks import TASKS
+
+    for task in TASKS:
+        hp = hyperparameters(algo, task)
+        assert stop_confirmed(STOP_EVAL_EPISODES, STOP_EVAL_EPISODES, hp["confirm_success"])
+        assert not stop_confirmed(STOP_EVAL_EPISODES - 3, STOP_EVAL_EPISODES, hp["confirm_success"])
 
 
 def test_numpy_actor_matches_sb3_deterministic_actions(tiny_run):
