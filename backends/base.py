@@ -50,5 +50,17 @@ class Backend(ABC):
         impulse, for the harness's ``push`` fault. Backends that cannot say so."""
         raise NotImplementedError(f"backend {self.name!r} cannot push objects")
 
+    def snapshot(self) -> object:
+        """The whole simulator state, to :meth:`restore` later and continue exactly as from
+        here: what counterfactual data collection branches from. Backends that cannot say so."""
+        raise NotImplementedError(f"backend {self.name!r} cannot snapshot its state")
+
+    def restore(self, snapshot: object) -> None:
+        """Return to a state taken by :meth:`snapshot` (any number of times)."""
+        raise NotImplementedError(f"backend {self.name!r} cannot restore a snapshot")
+
+    def discard(self, snapshot: object) -> None:
+        """Free what a snapshot holds in the simulator; the default holds nothing there."""
+
     def close(self) -> None:
         """Release simulator resources; the default has none to release."""

@@ -147,7 +147,7 @@ def fit_safety_layer(dataset: Dataset, spec: str = "standard", seed: int = 0, ma
     import torch
 
     s, a, c, c_next, traj = transitions(dataset, spec)
-    train_t, val_t, test_t = split_trajectories(dataset.n_trajectories, seed)
+    train_t, val_t, test_t = split_trajectories(dataset.n_trajectories, seed, dataset.meta.get("groups"))
     k, act_dim = c.shape[1], a.shape[1]
     x = torch.from_numpy(s.astype(np.float32))
     act = torch.from_numpy(a.astype(np.float32))

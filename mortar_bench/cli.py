@@ -122,6 +122,13 @@ def _noise(text: str) -> float | str:
     return value
 
 
+def _branches(text: str) -> tuple[int, int]:
+    points, sep, actions = text.lower().partition("x")
+    if not (sep and points.isdigit() and actions.isdigit() and int(points) > 0 and int(actions) > 0):
+        raise argparse.ArgumentTypeError(f"expected POINTSxACTIONS with two positive whole numbers (e.g. 4x4), got {text!r}")
+    return int(points), int(actions)
+
+
 def _cmd_collect(args: argparse.Namespace) -> int:
     from mortar_bench.backends import get_backend
     from mortar_bench.mortar.collect import NoiseSearchError, collect
@@ -134,8 +141,19 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     get_backend(args.backend)
     out = args.out or f".cache/datasets/{args.backend}_{args.task}_{args.policy.replace(':', '-')}.npz"
     try:
-        dataset = collect(args.backend, args.task, args.policy, args.trajectories, args.noise, args.seed,
-                          args.jobs, progress=sys.stderr.isatty(), burst=args.burst)
+        if args.branches:
+            if args.noise == "auto" or args.burst is not None:
+                raise UsageError("--branches takes the branches' noise σ from --noise (a number, not auto) "
+                                 "and no --burst; see `mortar-bench collect --help`")
+            from mortar_bench.mortar.branches import BranchPlan, collect_branches
+
+            points, actions = args.branches
+            plan = BranchPlan(points, actions, float(args.noise), args.branch_hold)
+            dataset = collect_branches(args.backend, args.task, args.policy, args.trajectories, plan, args.seed,
+                                       args.jobs, progress=sys.stderr.isatty())
+        else:
+            dataset = collect(args.backend, args.task, args.policy, args.trajectories, args.noise, args.seed,
+                              args.jobs, progress=sys.stderr.isatty(), burst=args.burst)
     except NoiseSearchError as err:
         print(f"mortar-bench: error: {err}", file=sys.stderr)
         return 1
@@ -282,9 +300,21 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_zoo(args: argparse.Namespace) -> int:
-    from mortar_bench.policies.zoo import manifest, zoo_table
+def _zoo_key(text: str) -> tuple[str, str, str]:
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise UsageError(f"--reevaluate takes BACKEND:TASK:ALGO (e.g. pybullet:peg_in_hole:ppo), got {text!r}")
+    return parts[0], parts[1], parts[2]
 
+
+def _cmd_zoo(args: argparse.Namespace) -> int:
+    from mortar_bench.policies.zoo import manifest, reevaluate_zoo_row, zoo_table
+
+    if args.reevaluate:
+        backend, task, algo = _zoo_key(args.reevaluate)
+        row = reevaluate_zoo_row(backend, task, algo, args.note, progress=sys.stderr.isatty())
+        print(json.dumps({k: row[k] for k in ("backend", "task", "algo", "success_standard", "success_strict")}))
+        return 0
     rows = manifest()
     if args.json:
         print(json.dumps(rows))
@@ -342,6 +372,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--burst", type=float, default=None, metavar="SECONDS",
                    help="noise in one window of this length per trajectory, the policy alone around it "
                         "(default: noise on every step)")
+    p.add_argument("--branches", type=_branches, metavar="POINTSxACTIONS",
+                   help="counterfactual data: --trajectories base episodes of the policy alone, each branched at "
+                        "POINTS saved states into ACTIONS perturbed branches (e.g. 4x4; needs --noise σ)")
+    p.add_argument("--branch-hold", type=float, default=0.25, metavar="SECONDS",
+                   help="with --branches: how long a branch's noise lasts before the policy takes over (default: 0.25)")
     _add_jobs(p)
     p.add_argument("--out", help="dataset file (default: .cache/datasets/BACKEND_TASK_POLICY.npz)")
     _add_json(p)
@@ -406,6 +441,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("zoo", help="the shipped trained policies and their measured success")
     p.add_argument("--json", action="store_true", help="print the manifest as JSON")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown (the README's zoo table)")
+    p.add_argument("--reevaluate", metavar="BACKEND:TASK:ALGO",
+                   help="evaluate this zoo policy again (after a change of its backend) and rewrite its row")
+    p.add_argument("--note", default="", help="with --reevaluate: the row's new note (say why)")
     p.set_defaults(func=_cmd_zoo)
     return parser
 

@@ -1,7 +1,9 @@
 """The gymnasium environment: a task realised by a backend, scored by STL."""
 from __future__ import annotations
 
+import copy
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -14,6 +16,14 @@ from mortar_bench.tasks.stl import robustness
 
 #: a free object this far below the table has fallen through it
 FLOOR_TOLERANCE = -0.05
+
+
+@dataclass(frozen=True)
+class EnvSnapshot:
+    """A point of an episode to branch from (:meth:`MortarEnv.snapshot`)."""
+
+    backend: object
+    episode: tuple
 
 
 class MortarEnv(gym.Env):
@@ -131,6 +141,29 @@ class MortarEnv(gym.Env):
         for name, body in state.bodies.items():
             if body.pos[2] < FLOOR_TOLERANCE:
                 raise SimulationError(f"object {name!r} fell through the floor (z = {body.pos[2]:.3f} m)")
+
+    def snapshot(self) -> "EnvSnapshot":
+        """Everything the rest of the episode depends on: the simulator's state, the STL
+        monitors and the finger rule's latches. :meth:`restore` continues from here exactly,
+        as often as asked; :meth:`discard` frees it."""
+        if self._state is None:
+            raise RuntimeError("call reset() before snapshot()")
+        episode = (self._state, self._steps, self._fingers_open, self._released, self._sim_error, self._obs.copy(),
+                   {k: list(v) for k, v in self._signals.items()}, copy.deepcopy(self._monitors))
+        return EnvSnapshot(self.backend.snapshot(), episode)
+
+    def restore(self, snapshot: "EnvSnapshot") -> np.ndarray:
+        """Return to ``snapshot``; gives the observation there."""
+        self.backend.restore(snapshot.backend)
+        (self._state, self._steps, self._fingers_open, self._released, self._sim_error, obs, signals,
+         monitors) = snapshot.episode
+        self._obs = obs.copy()
+        self._signals = {k: list(v) for k, v in signals.items()}
+        self._monitors = copy.deepcopy(monitors)
+        return self._obs.copy()
+
+    def discard(self, snapshot: "EnvSnapshot") -> None:
+        self.backend.discard(snapshot.backend)
 
     def push(self, name: str, delta_velocity) -> None:
         """An external impulse on object ``name`` before the next step (see ``Backend.push``)."""

@@ -2,6 +2,7 @@
 differential IK, task objects compiled from the task spec."""
 from __future__ import annotations
 
+import copy
 import math
 
 import mujoco
@@ -145,6 +146,14 @@ class MujocoBackend(Backend):
         adr = self._free_qvel[name]
         self.data.qvel[adr:adr + 3] += np.asarray(delta_velocity, float)
         mujoco.mj_step1(self.model, self.data)  # the velocity-dependent terms of the new velocity
+
+    def snapshot(self) -> object:
+        return copy.copy(self.data), self._target.copy()  # MjData's copy is whole, warm starts included
+
+    def restore(self, snapshot: object) -> None:
+        data, target = snapshot
+        self.data = self._reader.data = copy.copy(data)  # the snapshot stays intact for the next restore
+        self._target = target.copy()
 
     def read(self) -> SimState:
         return self._reader.read()

@@ -2,6 +2,8 @@
 task objects built from the task spec; one DIRECT physics client per environment."""
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pybullet as pb
 
@@ -137,9 +139,10 @@ class PybulletBackend(Backend):
                                                physicsClientId=c)
             velocity = initial.object_vel.get(name, np.zeros(3))
             pb.resetBaseVelocity(obj.body, list(velocity), [0, 0, 0], physicsClientId=c)
-        self._target = tcp
+        self._target, self._arm_target = tcp, q
         self._physics_steps = 0
         self._released = False
+        self._unclear: list[tuple[int, int]] = []  # (object, hand link) pairs kept apart until clear
         self._finger_target = half
         self._static = {}
         self._static = {n: b for n, b in self.read().bodies.items() if self.objects[n].spec.kind != "free"}
@@ -149,7 +152,7 @@ class PybulletBackend(Backend):
         c = self.client
         velocity = np.asarray(command.tcp_velocity)
         self._target = np.minimum(np.maximum(self._target + velocity * self.task.dt, self._low), self._high)
-        q = self._ik(self._target, IK_ITERATIONS)
+        q = self._arm_target = self._ik(self._target, IK_ITERATIONS)
         pb.setJointMotorControlArray(self.robot, _ARM, pb.POSITION_CONTROL, targetPositions=q.tolist(),
                                      forces=ARM_FORCES, positionGains=[POSITION_GAIN] * ARM_DOF, physicsClientId=c)
         half = command.finger_width / 2
@@ -162,13 +165,26 @@ class PybulletBackend(Backend):
             for name, constraint in self._holds.items():
                 if self.objects[name].spec.attachment == "grasp":
                     pb.changeConstraint(constraint, maxForce=0, physicsClientId=c)
-                    for link in (HAND_LINK, *FINGER_JOINTS):  # the hand may touch it from now on
-                        pb.setCollisionFilterPair(self.robot, self.objects[name].body, link, -1, 1, physicsClientId=c)
+                    self._unclear += [(self.objects[name].body, link) for link in (HAND_LINK, *FINGER_JOINTS)]
 
     def advance(self) -> None:
         for _ in range(self.substeps):
             pb.stepSimulation(physicsClientId=self.client)
         self._physics_steps += self.substeps
+        if self._unclear:
+            self._collide_once_clear()
+
+    def _collide_once_clear(self) -> None:
+        """Let the hand touch a released object, link by link, once they no longer overlap.
+        A held peg reaches 3.6 mm into the hand's collision mesh: switched on at release, the
+        contact threw the peg off the pillar (released 4 mm off centre, it landed on the floor)."""
+        c, still = self.client, []
+        for body, link in self._unclear:
+            if pb.getClosestPoints(self.robot, body, 0.0, linkIndexA=link, physicsClientId=c):
+                still.append((body, link))
+            else:
+                pb.setCollisionFilterPair(self.robot, body, link, -1, 1, physicsClientId=c)
+        self._unclear = still
 
     def push(self, name: str, delta_velocity) -> None:
         free = [n for n, o in self.objects.items() if o.spec.kind == "free" and o.spec.attachment != "rigid"]
@@ -178,6 +194,28 @@ class PybulletBackend(Backend):
         linvel, angvel = pb.getBaseVelocity(body, physicsClientId=self.client)
         pb.resetBaseVelocity(body, (np.asarray(linvel) + np.asarray(delta_velocity, float)).tolist(), angvel,
                              physicsClientId=self.client)
+
+    _PYTHON_STATE = ("_target", "_arm_target", "_physics_steps", "_released", "_unclear", "_finger_target")
+
+    def snapshot(self) -> object:
+        python = {k: copy.copy(getattr(self, k)) for k in self._PYTHON_STATE}
+        return pb.saveState(physicsClientId=self.client), python
+
+    def restore(self, snapshot: object) -> None:
+        state, python = snapshot
+        pb.restoreState(state, physicsClientId=self.client)
+        for k, v in python.items():
+            setattr(self, k, copy.copy(v))
+        # the motors' targets are not part of a saved state
+        pb.setJointMotorControlArray(self.robot, _ARM, pb.POSITION_CONTROL, targetPositions=self._arm_target.tolist(),
+                                     forces=ARM_FORCES, positionGains=[POSITION_GAIN] * ARM_DOF,
+                                     physicsClientId=self.client)
+        pb.setJointMotorControlArray(self.robot, list(FINGER_JOINTS), pb.POSITION_CONTROL,
+                                     targetPositions=[self._finger_target] * 2, forces=[FINGER_FORCE] * 2,
+                                     physicsClientId=self.client)
+
+    def discard(self, snapshot: object) -> None:
+        pb.removeState(snapshot[0], physicsClientId=self.client)
 
     def read(self) -> SimState:
         c = self.client

@@ -38,13 +38,16 @@ class NoisyPolicy:
 
     def __init__(self, policy: Policy, sigma: float, rng: np.random.Generator, low: np.ndarray, high: np.ndarray,
                  correlation: float = NOISE_CORRELATION, dt: float = 1 / 60, burst: int | None = None,
-                 horizon: int = 300) -> None:
+                 horizon: int = 300, window: tuple[int, int] | None = None) -> None:
         self.policy, self.sigma, self.rng = policy, sigma, rng
         self.low, self.high = np.asarray(low, np.float64), np.asarray(high, np.float64)
         self.rho = float(np.exp(-dt / correlation)) if correlation > 0 else 0.0
         self.noise = rng.normal(0.0, sigma, self.low.shape)
-        self.window = (0, horizon) if burst is None else _burst_window(rng, burst, horizon)
-        self.step = 0
+        if window is not None:  # a given window (a counterfactual branch's), starting now
+            self.window, self.step = window, window[0]
+        else:
+            self.window = (0, horizon) if burst is None else _burst_window(rng, burst, horizon)
+            self.step = 0
 
     def reset(self, seed: int) -> None:
         """Resets the wrapped policy; the noise has its own generator, seeded by the caller."""
@@ -175,10 +178,14 @@ def code_version() -> str:
     return f"{__version__}+{commit}" if commit else __version__
 
 
-def build_dataset(trajectories: list[Episode], meta: dict[str, Any]) -> Dataset:
+def build_dataset(trajectories: list[Episode], meta: dict[str, Any], grouped: bool = False) -> Dataset:
     """Stack trajectories into a dataset, dropping those a simulation error cut short
-    (their robustness is -inf, which no regression can learn); the count goes in meta."""
+    (their robustness is -inf, which no regression can learn); the count goes in meta.
+    ``grouped``: trajectories of one seed share states (counterfactual branches), and meta's
+    ``groups`` keeps them on one side of every split."""
     kept = [t for t in trajectories if all(np.isfinite(v) for v in t.robustness.values())]
+    if grouped:
+        meta = {**meta, "groups": [int(t.seed) for t in kept]}
     obs = np.concatenate([t.obs for t in kept])
     act = np.concatenate([t.act for t in kept])
     traj = np.concatenate([np.full(len(t.obs), k, np.int32) for k, t in enumerate(kept)])

@@ -7,7 +7,7 @@ import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -60,12 +60,21 @@ def build_network(in_dim: int, hidden: tuple[int, ...] = HIDDEN):
     return ScoreModel()
 
 
-def split_trajectories(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def split_trajectories(n: int, seed: int, groups: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """7:1:2 split of trajectory ids: pairs of one trajectory are strongly correlated, so
-    a split over pairs would leak test trajectories into training."""
-    order = np.random.default_rng(seed).permutation(n)
-    a, b = int(round(SPLIT[0] * n)), int(round((SPLIT[0] + SPLIT[1]) * n))
-    return order[:a], order[a:b], order[b:]
+    a split over pairs would leak test trajectories into training. With ``groups`` (one id per
+    trajectory: the branches of one counterfactual base episode share its states) whole groups
+    go to one side."""
+    if groups is None:
+        order = np.random.default_rng(seed).permutation(n)
+        a, b = int(round(SPLIT[0] * n)), int(round((SPLIT[0] + SPLIT[1]) * n))
+        return order[:a], order[a:b], order[b:]
+    groups = np.asarray(groups)
+    if groups.shape != (n,):
+        raise ValueError(f"groups must give one id per trajectory ({n}), got shape {groups.shape}")
+    parts = split_trajectories(len(np.unique(groups)), seed)
+    ids = np.unique(groups)
+    return tuple(np.flatnonzero(np.isin(groups, ids[p])) for p in parts)
 
 
 def rq1_metrics(score: np.ndarray, predicted: np.ndarray, threshold: float = 0.0) -> dict[str, float]:
@@ -196,7 +205,7 @@ def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int
     on the test split, and with ``diagnostics`` (for datasets of the suite's tasks) the
     trivial baselines, a state-only model and the undecided pairs beside them
     (:mod:`mortar_bench.mortar.diagnostics`)."""
-    train_t, val_t, test_t = split_trajectories(dataset.n_trajectories, seed)
+    train_t, val_t, test_t = split_trajectories(dataset.n_trajectories, seed, dataset.meta.get("groups"))
     scores = dataset.scores[spec]
     train_scores = scores[train_t]
     if np.all(train_scores > 0):

@@ -174,6 +174,19 @@ def add_to_zoo(run: dict[str, Any], backend: str, task: str, algo: str, evaluati
     return row
 
 
+def reevaluate_zoo_row(backend: str, task: str, algo: str, note: str, progress: bool = False) -> dict[str, Any]:
+    """Evaluate a zoo policy again and replace its row's evaluation (and note): what a change
+    of a backend's behaviour needs, since the row's recorded episodes are what the replay
+    test holds the simulator to. The policy file and its training record stay as they are."""
+    row = zoo_row(backend, task, algo)
+    evaluation = evaluate_for_zoo(backend, task, load_zoo_policy(backend, task, algo), progress=progress)
+    updated = {**row, **evaluation, "note": note}
+    rows = [updated if zoo_name(r["backend"], r["task"], r["algo"]) == zoo_name(backend, task, algo) else r
+            for r in manifest()]
+    write_atomic(MANIFEST, json.dumps(rows, indent=1) + "\n")
+    return updated
+
+
 def train_for_zoo(backend: str, task: str, algo: str, steps: int | None, seed: int, envs: int | None, resume: bool,
                   run_dir: str | None, add: bool, note: str, progress: bool = False) -> dict[str, Any]:
     """``mortar-bench train``: train (checkpointed, resumable), evaluate the result on the

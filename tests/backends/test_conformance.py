@@ -130,3 +130,25 @@ def test_the_observation_shows_each_spec_constraint(make_env, task):
             expected = [-instantaneous(p, info["stl_signals"]) for p in spec.constraints(name)]
             np.testing.assert_allclose(spec.constraint_values(name, obs), expected, atol=2e-6)
         obs, _, _, _, info = env.step(policy(obs))
+
+
+def test_a_restored_snapshot_continues_exactly(make_env, task):
+    """Counterfactual collection branches from snapshots: restored (twice), the episode must
+    go on bit for bit as it did the first time. Backends that cannot snapshot say so."""
+    env = make_env(task)
+    policy = make_policy("random", TASKS[task], seed=2)
+    actions = [policy(None) for _ in range(200)]
+    env.reset(seed=5)
+    for a in actions[:80]:
+        env.step(a)
+    try:
+        snapshot = env.snapshot()
+    except NotImplementedError:
+        pytest.skip(f"{env.backend_name} cannot snapshot its state")
+    first = [env.step(a) for a in actions[80:]]
+    for _ in range(2):
+        env.restore(snapshot)
+        again = [env.step(a) for a in actions[80:]]
+        for (obs, *_), (obs2, *_) in zip(first, again):
+            np.testing.assert_array_equal(obs2, obs)
+    env.discard(snapshot)

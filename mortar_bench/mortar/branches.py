@@ -1,0 +1,158 @@
+"""Counterfactual data: branch the policy's own episodes at saved states.
+
+Noisy collection labels a pair with the outcome of a trajectory whose every action was
+perturbed, so a label barely depends on the pair's own action, and M(s, a) learns to read the
+state (measured: a state-only model predicts as well as M, one BIM step moves M by 2–5 % of its
+spread). Here each base episode of the policy alone is snapshotted at a few of its undecided
+steps; from each snapshot several branches take a perturbed action for a short window (AR(1) noise as in
+collection) and then follow the policy to the end. Pairs that share a state but not an action
+get different labels, and the label is what a repair needs: the outcome of taking ``a`` now and
+following π afterwards. Needs a backend that can snapshot (MuJoCo, PyBullet)."""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from mortar_bench.mortar.collect import NOISE_CORRELATION, NoisyPolicy, build_dataset, code_version
+from mortar_bench.mortar.dataset import Dataset
+from mortar_bench.parallel import map_chunks
+from mortar_bench.policies.base import Policy, reset_policy
+from mortar_bench.rollout import Episode
+
+CHUNK = 2  # base episodes per worker task (each with its branches)
+
+
+@dataclass(frozen=True)
+class BranchPlan:
+    """``points`` branch steps per base episode, ``actions`` branches from each, their noise
+    σ and how long (seconds) it lasts before the policy takes over."""
+
+    points: int = 4
+    actions: int = 4
+    sigma: float = 1.0
+    hold: float = 0.25
+
+    def __post_init__(self) -> None:
+        if self.points < 1 or self.actions < 1 or self.sigma < 0 or self.hold <= 0:
+            raise ValueError(f"a branch plan needs points, actions >= 1, sigma >= 0 and hold > 0; got {self}")
+
+
+def _finish(env, policy: Policy, obs: np.ndarray, seed: int, observations: list, actions: list) -> Episode:
+    """Run ``policy`` from ``obs`` to the end of the episode, recording every pair."""
+    while True:
+        action = np.asarray(policy(obs), dtype=np.float64)
+        observations.append(np.asarray(obs, np.float32))
+        actions.append(action.astype(np.float32))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return Episode(seed, dict(info["robustness"]), info.get("sim_error"), len(observations),
+                           np.array(observations), np.array(actions))
+
+
+def _undecided_steps(task, observations: np.ndarray) -> np.ndarray:
+    """Steps whose outcome some spec's running robustness does not fix yet: a branch from a
+    decided state (◇ already met, □ already broken) ends with the base's label whatever it does."""
+    from mortar_bench.mortar.diagnostics import decided
+
+    fixed = np.ones(len(observations), bool)
+    for spec in task.specs:
+        fixed &= decided(task, spec, observations)
+    return np.flatnonzero(~fixed)
+
+
+def _base_episode(env, policy: Policy, seed: int, snapshot_at: set[int]) -> tuple[Episode, dict[int, tuple]]:
+    """The policy alone from ``env.reset(seed)``, with a snapshot (and the policy's state) at
+    each step of ``snapshot_at``."""
+    reset_policy(policy, seed)
+    obs, _ = env.reset(seed=seed)
+    saved: dict[int, tuple] = {}
+    observations: list = []
+    actions: list = []
+    for t in range(env.task.horizon):
+        if t in snapshot_at:
+            saved[t] = (env.snapshot(), obs.copy(), copy.deepcopy(policy))
+        action = np.asarray(policy(obs), dtype=np.float64)
+        observations.append(np.asarray(obs, np.float32))
+        actions.append(action.astype(np.float32))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    episode = Episode(seed, dict(info["robustness"]), info.get("sim_error"), len(observations),
+                      np.array(observations), np.array(actions))
+    return episode, saved
+
+
+def branch_episodes(env, policy: Policy, seed: int, plan: BranchPlan, rng: np.random.Generator) -> list[Episode]:
+    """The base episode of ``seed`` (the policy alone), then up to ``plan.points × plan.actions``
+    branches from its undecided states, each recorded from its branch step on. The base runs
+    twice, the second time (identical, as seeded episodes are) to snapshot the chosen steps."""
+    hold = max(1, int(round(plan.hold * env.task.control_hz)))
+    base, _ = _base_episode(env, policy, seed, set())
+    candidates = _undecided_steps(env.task, base.obs)
+    steps = set(int(t) for t in rng.choice(candidates, size=min(plan.points, len(candidates)), replace=False))
+    again, saved = _base_episode(env, policy, seed, steps)
+    if again.robustness != base.robustness:
+        raise RuntimeError(f"episode {seed} did not replay on {env.backend_name}: cannot branch from it")
+    episodes = [base]
+    for t in sorted(saved):
+        snapshot, start_obs, start_policy = saved[t]
+        for _ in range(plan.actions):
+            env.restore(snapshot)
+            noisy = NoisyPolicy(copy.deepcopy(start_policy), plan.sigma, rng, env.action_space.low,
+                                env.action_space.high, dt=env.task.dt, window=(t, t + hold))
+            episodes.append(_finish(env, noisy, start_obs, seed, [], []))
+        env.discard(snapshot)
+    return episodes
+
+
+@dataclass(frozen=True)
+class _Branches:
+    """Picklable job: base episodes and their branches for a chunk of seeds."""
+
+    backend: str
+    task: str
+    policy: str
+    plan: BranchPlan
+    noise_seed: int
+
+    def __call__(self, seeds: tuple[int, ...]) -> list[list[Episode]]:
+        from mortar_bench.env import MortarEnv
+        from mortar_bench.policies import make_policy
+
+        env = MortarEnv(self.task, backend=self.backend)
+        policy = make_policy(self.policy, env.task, backend=self.backend)
+        try:
+            return [branch_episodes(env, policy, seed, self.plan, np.random.default_rng([self.noise_seed, seed]))
+                    for seed in seeds]
+        finally:
+            env.close()
+
+
+def run_branches(backend: str, task: str, policy: str, plan: BranchPlan, seeds: Sequence[int], jobs: int = 1,
+                 progress: bool = False) -> list[Episode]:
+    """Base episodes and branches for ``seeds`` on a process pool, in seed order."""
+    job = _Branches(backend, task, policy, plan, seeds[0] if seeds else 0)
+    return [e for per_seed in map_chunks(job, list(seeds), jobs, CHUNK, progress, "branches", "base") for e in per_seed]
+
+
+def collect_branches(backend: str, task: str, policy: str, base_episodes: int, plan: BranchPlan, seed: int = 0,
+                     jobs: int = 1, progress: bool = False, policy_id: str | None = None) -> Dataset:
+    """``mortar-bench collect --branches``: a counterfactual dataset, base episode and branches
+    of one seed kept together by every train/test split."""
+    seeds = list(range(seed, seed + base_episodes))
+    episodes = run_branches(backend, task, policy, plan, seeds, jobs, progress)
+    if policy_id is None:
+        from mortar_bench.policies.zoo import policy_id as zoo_policy_id
+
+        policy_id = zoo_policy_id(backend, task, policy)
+    meta = {
+        "backend": backend, "task": task, "policy": policy, "policy_id": policy_id,
+        "sigma": plan.sigma, "noise_correlation_s": NOISE_CORRELATION, "noise_burst_s": plan.hold,
+        "branches": {"points": plan.points, "actions": plan.actions, "hold_s": plan.hold},
+        "noise_search": [], "seeds": [seed, seed + base_episodes - 1], "specs": list(episodes[0].robustness),
+        "code_version": code_version(), "obs_dim": int(episodes[0].obs.shape[1]), "act_dim": int(episodes[0].act.shape[1]),
+    }
+    return build_dataset(episodes, meta, grouped=True)
