@@ -13,7 +13,7 @@ from mortar_bench.backends.mujoco.control import (
     NULL_SPACE_GAIN, ORIENTATION_GAIN, dls_step, orientation_error, solve_pose_ik,
 )
 from mortar_bench.backends.mujoco.scene import build_scene
-from mortar_bench.backends.mujoco.state import StateReader
+from mortar_bench.backends.mujoco.state import StateReader, place_free_body
 from mortar_bench.backends.panda import ARM_DOF, HAND_DOWN, READY_JOINTS
 from mortar_bench.tasks.spec import Command, InitialState, SimState, TaskSpec
 
@@ -99,12 +99,8 @@ class MujocoBackend(Backend):
             if obj.name in self._mocap:
                 d.mocap_pos[self._mocap[obj.name]] = pos
             else:
-                adr = self._free_qpos[obj.name]
-                d.qpos[adr:adr + 3] = pos
-                d.qpos[adr + 3:adr + 7] = (1.0, 0.0, 0.0, 0.0)
-                vel = initial.object_vel.get(obj.name)
-                if vel is not None:
-                    d.qvel[self._free_qvel[obj.name]:self._free_qvel[obj.name] + 3] = vel
+                place_free_body(d, self._free_qpos[obj.name], self._free_qvel[obj.name], pos,
+                                initial.object_vel.get(obj.name))
         d.eq_active[self._grasps] = 1
         self._target = tcp
         mujoco.mj_forward(m, d)

@@ -1,4 +1,4 @@
-"""Read a task's :class:`SimState` out of MuJoCo data: shared by every adapter whose physics
+"""Read a task's :class:`SimState` out of MuJoCo data, and place its free bodies: shared by every adapter whose physics
 is MuJoCo (the suite's own model and robosuite's), so both report the same quantities."""
 from __future__ import annotations
 
@@ -8,6 +8,15 @@ import numpy as np
 from mortar_bench.tasks.spec import BodyState, SimState
 
 _SITE, _BODY = int(mujoco.mjtObj.mjOBJ_SITE), int(mujoco.mjtObj.mjOBJ_BODY)
+
+
+def place_free_body(data: mujoco.MjData, qpos_adr: int, qvel_adr: int, pos: np.ndarray,
+                    linvel: np.ndarray | None = None) -> None:
+    """Put a free-jointed body at ``pos``, upright, moving at ``linvel`` (at rest if None)."""
+    data.qpos[qpos_adr:qpos_adr + 3] = pos
+    data.qpos[qpos_adr + 3:qpos_adr + 7] = (1.0, 0.0, 0.0, 0.0)
+    if linvel is not None:
+        data.qvel[qvel_adr:qvel_adr + 3] = linvel
 
 
 class StateReader:

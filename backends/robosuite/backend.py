@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from mortar_bench.backends.base import Backend, SimulationError
 from mortar_bench.backends.mujoco.control import solve_pose_ik
-from mortar_bench.backends.mujoco.state import StateReader
+from mortar_bench.backends.mujoco.state import StateReader, place_free_body
 from mortar_bench.backends.panda import JOINT_HIGH, JOINT_LOW, READY_JOINTS
 from mortar_bench.backends.robosuite.env import HAND_DOWN, TaskEnv, width_action
 from mortar_bench.backends.robosuite.objects import moves
@@ -76,12 +76,8 @@ class RobosuiteBackend(Backend):
                 continue
             pos = tcp + np.asarray(obj.held_offset) if obj.attachment == "grasp" else np.asarray(initial.object_pos[obj.name])
             if obj.name in self._free_qpos:
-                adr = self._free_qpos[obj.name]
-                d.qpos[adr:adr + 3] = pos
-                d.qpos[adr + 3:adr + 7] = (1.0, 0.0, 0.0, 0.0)
-                vel = initial.object_vel.get(obj.name)
-                if vel is not None:
-                    d.qvel[self._free_qvel[obj.name]:self._free_qvel[obj.name] + 3] = vel
+                place_free_body(d, self._free_qpos[obj.name], self._free_qvel[obj.name], pos,
+                                initial.object_vel.get(obj.name))
             else:  # fixed objects and markers have no joint: their body sits where the model says
                 m.body_pos[self._bodies[obj.name]] = pos
         d.eq_active[self._grasps] = 1
