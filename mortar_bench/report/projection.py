@@ -31,9 +31,9 @@ FAULTS = ("none", "action-noise", "obs-noise", "delay", "push")
 SEEDS, ALGOS = 3, 2
 NODES, CORES = 16, 16
 NOISE_PROBES = 6  # typical probes of the noise search (doubling from 0.05, then bisection)
-#: robosuite is not a backend yet: robosuite 1.5.2's own Panda Lift at 60 Hz runs about 400
-#: control steps/s on one core here, so 2.5 ms a step with a policy: an assumption, not a measurement
-#: of a mortar-bench adapter
+BACKENDS = ("mujoco", "pybullet", "robosuite")
+#: where `make bench` has no robosuite rows: robosuite 1.5.2's own Panda Lift at 60 Hz runs about
+#: 400 control steps/s on one core here, so 2.5 ms a step with a policy (an assumption)
 ROBOSUITE_STEP_US = 2500.0
 
 
@@ -68,13 +68,13 @@ def measured_costs(cells: list[dict], bench: dict, rate_cells: list[dict] | None
             "fit_s_per_pair": float(np.sum(fit_seconds) / np.sum(pairs)), "cells_measured": len(done)}
 
 
-def project(costs: dict[str, Any], mujoco_step_s: float, pybullet_step_s: float) -> dict[str, Any]:
-    """Core-hours and wall time of the paper-scale grid on NODES × CORES cores."""
+def project(costs: dict[str, Any], steps: dict[str, float]) -> dict[str, Any]:
+    """Core-hours and wall time of the paper-scale grid on NODES × CORES cores, from each
+    backend's seconds per control step (policy + env)."""
     paper = PROFILES["paper"]
     horizon = next(iter(TASKS.values())).horizon
-    steps = {"mujoco": mujoco_step_s, "pybullet": pybullet_step_s, "robosuite": ROBOSUITE_STEP_US * 1e-6}
     cells = grid_cells()
-    per_backend_cells = cells / 3
+    per_backend_cells = cells / len(steps)
     policies = len(TASKS) * ALGOS
     out = {"cells": cells, "cores": NODES * CORES, "backends": {}}
     total = 0.0
@@ -94,6 +94,20 @@ def project(costs: dict[str, Any], mujoco_step_s: float, pybullet_step_s: float)
     return out
 
 
+def step_factors(step_json: Path) -> dict[str, float]:
+    """Each benchmarked backend's mean env.step over MuJoCo's, from one `make bench` run (the
+    sweep cells that give the absolute cost are MuJoCo's)."""
+    bench = read_json(step_json, "step_speed.json of `make bench`", "Make it with: make bench", keys=("benchmarks",))
+    means: dict[str, list[float]] = {}
+    for b in bench["benchmarks"]:
+        info = b.get("extra_info", {})
+        if "backend" in info and "step_us" in info and "repaired_us" not in info:
+            means.setdefault(info["backend"], []).append(info["step_us"])
+    if not means.get("mujoco"):
+        raise ValueError(f"{step_json} has no MuJoCo step timings; run `make bench`")
+    return {b: float(np.mean(v) / np.mean(means["mujoco"])) for b, v in means.items()}
+
+
 def projection_table(scaling_cells: Path, bench_json: Path, speedups: dict[str, float],
                      rate_cells: Path | None = None) -> str:
     cells = read_cells(scaling_cells)
@@ -101,30 +115,26 @@ def projection_table(scaling_cells: Path, bench_json: Path, speedups: dict[str, 
     bench = read_json(bench_json, "a pytest-benchmark JSON written by `make bench`", "Make it with: make bench",
                       keys=("benchmarks",))
     costs = measured_costs(cells, bench, rated)
-    # PyBullet's step relative to MuJoCo's, from the same measurement (the sweep cells are MuJoCo only)
-    pybullet_factor = 1.0
-    ratio = read_json(Path(bench_json).with_name("step_speed.json"), "step_speed.json of `make bench`",
-                      "Make it with: make bench", keys=("benchmarks",))
-    means = {}
-    for b in ratio["benchmarks"]:
-        info = b.get("extra_info", {})
-        if "backend" in info and "step_us" in info:
-            means.setdefault(info["backend"], []).append(info["step_us"])
-    if means.get("mujoco") and means.get("pybullet"):
-        pybullet_factor = float(np.mean(means["pybullet"]) / np.mean(means["mujoco"]))
-    projected = project(costs, costs["step_s"], costs["step_s"] * pybullet_factor)
+    factors = step_factors(Path(bench_json).with_name("step_speed.json"))
+    steps = {b: costs["step_s"] * factors[b] for b in BACKENDS if b in factors}
+    assumed = "robosuite" not in steps
+    if assumed:
+        steps["robosuite"] = ROBOSUITE_STEP_US * 1e-6
+    projected = project(costs, steps)
     walls = {name: projected["core_hours"] / (projected["cores"] * speedup / 2) for name, speedup in speedups.items()}
     lines = [f"Paper-scale grid: {projected['cells']} cells × 7 methods at the `paper` profile "
              f"(5000 trajectories, 200 episodes per method) on {NODES} nodes × {CORES} cores.", "",
              "| backend | data core-h | fit core-h | evaluation core-h | total core-h |", "|---|---|---|---|---|"]
     for backend, b in projected["backends"].items():
-        lines.append(f"| {backend}{' (assumed step)' if backend == 'robosuite' else ''} | {b['data_core_hours']:.0f} | "
+        lines.append(f"| {backend}{' (assumed step)' if backend == 'robosuite' and assumed else ''} | {b['data_core_hours']:.0f} | "
                      f"{b['fit_core_hours']:.0f} | {b['eval_core_hours']:.0f} | {b['core_hours']:.0f} |")
     at = "; ".join(f"at the {name} 2-worker efficiency ({speedups[name] / 2:.0%}) **{wall:.1f} h**" for name, wall in walls.items())
     lines += ["", f"Total {projected['core_hours']:.0f} core-hours on {projected['cores']} cores: {at}; and no less than "
               f"the longest single job, one 5000-trajectory dataset ({projected['longest_job_hours']:.1f} h on one core), "
               "unless datasets are split across workers. Measured inputs: "
-              f"{costs['step_s'] * 1e6:.0f} µs per MuJoCo control step (policy + env), PyBullet {pybullet_factor:.2f}× that, "
+              f"{costs['step_s'] * 1e6:.0f} µs per MuJoCo control step (policy + env), "
+              + ", ".join(f"{b} {factors[b]:.2f}× that" for b in BACKENDS[1:] if b in factors) + " (env.step ratios of "
+              "`make bench`), "
               f"MORTAR repairs {costs['mortar_repair_rate']:.1%} of steps (mean over "
               f"{'the grid cells of ' + str(rate_cells) if rated else 'the scaling cells'}), repair call means (µs): "
               + ", ".join(f"{m} {v * 1e6:.0f}" for m, v in costs["repair_s"].items()) + "."]

@@ -106,3 +106,18 @@ def test_zoo_round_trip_and_tampering_is_refused(tiny_run, temp_zoo):
 def test_absent_policy_names_the_training_command(temp_zoo):
     with pytest.raises(PolicyFileError, match="no trpo policy for ball_catch on pybullet"):
         load_zoo_policy("pybullet", "ball_catch", "trpo")
+
+
+def test_reevaluation_rewrites_the_evaluation_and_note_only(tiny_run, temp_zoo, monkeypatch):
+    """After a backend change: the row's episodes and note are new, its file and training
+    record are the same, and the other rows are untouched."""
+    first = add_to_zoo(tiny_run, "mujoco", "point_reach", "ppo", {"success_standard": 0.5, "eval_robustness": {}})
+    other = add_to_zoo(tiny_run, "mujoco", "point_reach", "trpo", {"success_standard": 0.7})
+    monkeypatch.setattr(zoo, "evaluate_for_zoo", lambda backend, task, policy, progress=False:
+                        {"success_standard": 0.9, "eval_robustness": {"standard": [0.1]}})
+    row = zoo.reevaluate_zoo_row("mujoco", "point_reach", "ppo", "re-evaluated after a change")
+    rows = {r["algo"]: r for r in zoo.manifest()}
+    assert rows["ppo"] == row and rows["trpo"] == other
+    assert row["success_standard"] == 0.9 and row["eval_robustness"] == {"standard": [0.1]}
+    assert row["note"] == "re-evaluated after a change"
+    assert {k: row[k] for k in ("sha256", "timesteps", "file")} == {k: first[k] for k in ("sha256", "timesteps", "file")}
