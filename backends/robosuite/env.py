@@ -25,7 +25,7 @@ HAND_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 WORLD_IN_SITE_WXYZ = np.roll(Rotation.from_matrix(HAND_DOWN.T).as_quat(), 1)
 #: finger travel of robosuite's Panda gripper: each finger 0–4 cm
 FINGER_STROKE = 0.04
-PHYSICS_SUBSTEPS = 8  # 1/480 s, next to robosuite's 0.002 s, a whole number per 60 Hz step
+PHYSICS_SUBSTEPS = 4  # 1/240 s (PyBullet's step): robosuite's controller runs every physics step, so half the 1/480 s cost; the scripted controller and the tracking are unchanged
 
 
 @register_gripper

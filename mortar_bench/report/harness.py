@@ -272,9 +272,13 @@ def _provenance(cells: list[dict]) -> str:
                        for c in cells})
     profiles = sorted({c["config"]["profile"] for c in cells})
     versions = sorted({c["code_version"] for c in cells})
+    digests: dict[str, list[str]] = {}
+    for c in cells:  # the digest of the package's code that made the cell: one per code change
+        digests.setdefault(c.get("code_digest", "?")[:12], []).append(f"{c['config']['backend']} {c['config']['task']}")
+    code = "; ".join(f"`{d}` ({len(v)} cells: {', '.join(sorted(set(v)))})" for d, v in sorted(digests.items()))
     dates = sorted(c.get("machine", {}).get("date", "?") for c in cells)
     return (f"{len(cells)} cell files ({sum(c['status'] == 'done' for c in cells)} done); profiles: {', '.join(profiles)}; "
-            f"code: {', '.join(versions)}; machines: {'; '.join(machines)}; made {dates[0]} to {dates[-1]}.")
+            f"code: {', '.join(versions)}, code digests {code}; machines: {'; '.join(machines)}; made {dates[0]} to {dates[-1]}.")
 
 
 def write_report(folder: Path, out: Path) -> list[Path]:
