@@ -62,7 +62,8 @@ def speed_rows(benchmark_json: Path) -> dict[tuple[str, str], dict[str, float]]:
     rows = {}
     for b in data["benchmarks"]:
         info = b.get("extra_info", {}) if isinstance(b, dict) else {}
-        if "backend" in info:
+        # the same file holds the repair-relative-to-the-step rows, which time no raw physics
+        if "backend" in info and "repaired_us" not in info:
             if not {"task", "step_us", "raw_physics_us", "overhead_fraction", "steps_per_second"} <= set(info):
                 raise InputFileError(benchmark_json, "a step-speed row lacks its figures",
                                      "a pytest-benchmark JSON file from `make bench`", "Make one with: make bench")
