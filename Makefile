@@ -96,7 +96,7 @@ scaling: setup
 	echo "ceiling $$start $$one $$two" >> $(SCALING_DIR)/times.txt
 	$(BIN)/python -m mortar_bench.report.scaling $(SCALING_DIR) results/scaling.json
 	$(BIN)/python -m mortar_bench.report.projection $(SCALING_DIR) results/benchmarks/repair_speed.json \
-	    results/scaling.json results/cells
+	    results/scaling.json results/cells > results/projection.md.tmp && mv results/projection.md.tmp results/projection.md
 
 # The committed grid (results/cells/, results/REPORT.md): one backend x task at a time so that cells
 # land progressively; finished cells are skipped, so an interrupted run resumes where it stopped.
