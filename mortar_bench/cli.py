@@ -237,7 +237,7 @@ def _cmd_fit_safeexp(args: argparse.Namespace) -> int:
 def _cmd_repair_eval(args: argparse.Namespace) -> int:
     from mortar_bench.mortar.evaluate import evaluate_repair
 
-    report = evaluate_repair(args.predictor, args.episodes, args.alpha, args.noise, args.jobs, args.seed)
+    report = evaluate_repair(args.predictor, args.episodes, args.alpha, args.noise, args.jobs, args.seed, args.repairer)
     if args.json:
         print(json.dumps(report))
     else:
@@ -402,6 +402,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--predictor", required=True, help="a checkpoint written by `mortar-bench fit`")
     p.add_argument("--episodes", type=_positive_int, default=100, help="episodes (default: 100)")
     p.add_argument("--alpha", type=float, default=ALPHA, help=f"patch scale α (default: {ALPHA:g})")
+    p.add_argument("--repairer", choices=("mortar", "sham"), default="mortar",
+                   help="mortar, or sham: the same monitor and step budget with random step signs (default: mortar)")
     p.add_argument("--noise", type=float, default=None, help="noise σ (default: the predictor's dataset σ)")
     p.add_argument("--seed", type=int, default=0, help="offset of the evaluation seeds (default: 0)")
     _add_jobs(p)

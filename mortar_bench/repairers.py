@@ -15,7 +15,7 @@ from typing import Any, Callable
 import numpy as np
 
 from mortar_bench.mortar.predictor import FastPredictor
-from mortar_bench.mortar.repair import MortarRepairer, Repairer, finite_input
+from mortar_bench.mortar.repair import MortarRepairer, Repairer, ShamRepairer, finite_input
 from mortar_bench.tasks import UnknownNameError
 
 ENTRY_POINT_GROUP = "mortar_bench.repairers"
@@ -95,6 +95,9 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("nm100", _optimiser("Nelder-Mead", 100), "MORTAR's repair problem, Nelder-Mead, 100 iterations"),
     RepairerEntry("co3", _optimiser("COBYLA", 3), "MORTAR's repair problem, COBYLA, 3 evaluations"),
     RepairerEntry("co100", _optimiser("COBYLA", 100), "MORTAR's repair problem, COBYLA, 100 evaluations"),
+    RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham")),
+                  "control: MORTAR's monitor and step budget with random step signs instead of ∇ₐM's",
+                  needs=("predictor",)),
 )
 
 _registered: dict[str, RepairerEntry] = {}

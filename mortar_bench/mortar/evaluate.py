@@ -26,19 +26,20 @@ class _Job:
     policy: str
     sigma: float
     alpha: float
+    repairer: str = "mortar"
 
 
 def _run(job: _Job, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
     from mortar_bench.env import MortarEnv
     from mortar_bench.mortar.collect import NoisyPolicy
     from mortar_bench.mortar.predictor import TrainedPredictor
-    from mortar_bench.mortar.repair import MortarRepairer, RepairedPolicy
+    from mortar_bench.mortar.repair import MortarRepairer, RepairedPolicy, ShamRepairer
     from mortar_bench.policies import make_policy
     from mortar_bench.rollout import run_episode
 
     trained = TrainedPredictor.load(job.predictor)
     spec = trained.meta["spec"]
-    repairer = MortarRepairer(trained.fast(), alpha=job.alpha)
+    repairer = (ShamRepairer if job.repairer == "sham" else MortarRepairer)(trained.fast(), alpha=job.alpha)
     env = MortarEnv(job.task, backend=job.backend)
     rows = []
     base_policy = make_policy(job.policy, env.task, backend=job.backend)
@@ -59,20 +60,24 @@ def _run(job: _Job, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
 
 
 def evaluate_repair(predictor: str, episodes: int, alpha: float, sigma: float | None = None, jobs: int = 1,
-                    seed: int = 0) -> dict[str, Any]:
-    """Success of the noisy policy the predictor was trained for, without and with repair."""
+                    seed: int = 0, repairer: str = "mortar") -> dict[str, Any]:
+    """Success of the noisy policy the predictor was trained for, without and with repair;
+    ``repairer`` ``sham`` keeps MORTAR's monitor and step budget with random step signs."""
+    if repairer not in ("mortar", "sham"):
+        raise ValueError(f"repair-eval runs mortar or sham, not {repairer!r}")
     from mortar_bench.mortar.predictor import TrainedPredictor
 
     meta = TrainedPredictor.load(predictor).meta
     sigma = float(meta["sigma"]) if sigma is None else sigma
     seeds = [EVAL_SEED_OFFSET + seed + i for i in range(episodes)]
-    job = _Job(predictor, meta["backend"], meta["task"], meta["policy"], sigma, alpha)
+    job = _Job(predictor, meta["backend"], meta["task"], meta["policy"], sigma, alpha, repairer)
     rows = map_chunks(partial(_run, job), seeds, jobs, CHUNK, desc="repair-eval", unit="ep")
     original = np.array([r["original"] for r in rows])
     repaired = np.array([r["repaired"] for r in rows])
     return {
         "predictor": predictor, "backend": meta["backend"], "task": meta["task"], "policy": meta["policy"],
-        "spec": meta["spec"], "sigma": sigma, "alpha": alpha, "episodes": episodes,
+        "spec": meta["spec"], "sigma": sigma, "alpha": alpha, "episodes": episodes, "repairer": repairer,
+        "seeds": [seeds[0], seeds[-1]],
         "success_original": float(np.mean(original > 0)), "success_repaired": float(np.mean(repaired > 0)),
         "robustness_original": float(np.mean(original)), "robustness_repaired": float(np.mean(repaired)),
         "repair_rate": float(np.mean([r["repair_rate"] for r in rows])),

@@ -3,6 +3,7 @@ implements: ``repair(obs, action) -> (action, info)``."""
 from __future__ import annotations
 
 import time
+import zlib
 from typing import Any, Protocol
 
 import gymnasium as gym
@@ -94,7 +95,7 @@ class MortarRepairer:
         for _ in range(self.iterations):
             # sign(d/da (ψ - ψ_max)²) = sign(ψ - ψ_max) · sign(dψ/da)
             step = -epsilon if psi > psi_max else epsilon
-            a = a + step * np.sign(p.action_gradient(cache))
+            a = a + step * self._ascent_signs(p, cache)
             psi, cache = p.forward(base, a)
             evals += 1
             if psi_thres <= psi <= psi_max:
@@ -105,6 +106,10 @@ class MortarRepairer:
             evals += 1
         return repaired, {"repaired": True, "psi_before": psi_before, "psi_after": float(psi),
                           "model_evals": evals, "seconds": time.perf_counter() - start}
+
+    def _ascent_signs(self, predictor: FastPredictor, cache) -> np.ndarray:
+        """sign(∂M/∂a): the direction each BIM iteration steps in."""
+        return np.sign(predictor.action_gradient(cache))
 
     def repair_batch(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The same algorithm for N pairs at once; rows stop independently."""
@@ -133,6 +138,28 @@ class MortarRepairer:
         evals[changed] += 1
         return out, {"repaired": needs, "psi_before": psi_before, "psi_after": psi_after, "model_evals": evals}
 
+
+
+class ShamRepairer(MortarRepairer):
+    """MORTAR with the gradient's direction replaced by coin flips: the same monitor flags the
+    same steps and each BIM iteration moves every action component by the same ε, but the sign
+    of each move is random (seeded). The control that says what repair owes to ∇ₐM itself:
+    where it does as well as ``mortar``, the model's action gradient carries no information and
+    MORTAR's effect is that of perturbing the flagged steps."""
+
+    def __init__(self, predictor: FastPredictor, seed: int = 0, **settings: Any) -> None:
+        super().__init__(predictor, compiled=False, **settings)
+        self.seed = seed
+
+    def _repair_numpy(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        # the coins are drawn from the pair itself, so a repair is a function of (s, a) like
+        # every other repairer's
+        pair = np.concatenate([np.asarray(obs, np.float64).ravel(), np.asarray(action, np.float64).ravel()])
+        self._coins = np.random.default_rng([self.seed, zlib.crc32(pair.tobytes())])
+        return super()._repair_numpy(obs, action)
+
+    def _ascent_signs(self, predictor: FastPredictor, cache) -> np.ndarray:
+        return self._coins.choice((-1.0, 1.0), size=len(self.a_min))
 
 class TorchMortarRepairer:
     """The straightforward implementation with torch autograd: the reference the fast

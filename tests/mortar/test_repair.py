@@ -121,3 +121,26 @@ def test_env_wrapper_repairs_with_the_current_observation(fast):
 def test_env_wrapper_refuses_mismatched_spaces(fast):
     with pytest.raises(ValueError, match="expects obs"):
         RepairWrapper(gym.make("Pendulum-v1"), fast)
+
+
+def test_the_sham_flags_the_same_steps_with_the_same_budget_and_random_signs(trained):
+    """The control differs from MORTAR in the step signs alone: same monitor, same number of
+    ±ε moves, directions that disagree with ∇ₐM's on some pairs, and the same output twice."""
+    from mortar_bench.mortar.repair import EPSILON, ShamRepairer
+
+    mortar, sham = MortarRepairer(trained.fast(), compiled=False), ShamRepairer(trained.fast())
+    disagree = 0
+    for obs, act in zip(*random_pairs(200)):
+        m, m_info = mortar.repair(obs, act)
+        s, s_info = sham.repair(obs, act)
+        assert s_info["repaired"] == m_info["repaired"] and s_info["psi_before"] == m_info["psi_before"]
+        if not s_info["repaired"]:
+            np.testing.assert_array_equal(s, act)
+            continue
+        # every component moved by a whole number of ε (a sum of ±ε steps), unless the box clipped it
+        steps = (s - act) / EPSILON
+        inside = (s > sham.a_min + 1e-9) & (s < sham.a_max - 1e-9)
+        np.testing.assert_allclose(steps[inside], np.round(steps[inside]), atol=1e-6)
+        disagree += bool(np.any(np.sign(s - act) != np.sign(m - act)))
+        np.testing.assert_array_equal(sham.repair(obs, act)[0], s)
+    assert disagree > 0
