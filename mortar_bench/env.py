@@ -142,6 +142,11 @@ class MortarEnv(gym.Env):
             if body.pos[2] < FLOOR_TOLERANCE:
                 raise SimulationError(f"object {name!r} fell through the floor (z = {body.pos[2]:.3f} m)")
 
+    @property
+    def elapsed_steps(self) -> int:
+        """Control steps taken in the current episode."""
+        return self._steps
+
     def snapshot(self) -> "EnvSnapshot":
         """Everything the rest of the episode depends on: the simulator's state, the STL
         monitors and the finger rule's latches. :meth:`restore` continues from here exactly,

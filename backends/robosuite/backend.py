@@ -41,7 +41,7 @@ class RobosuiteBackend(Backend):
         self._tcp = m.site(env.gripper.important_sites["grip_site"]).id
         self._arm_qpos = np.array(robot._ref_joint_pos_indexes)
         self._arm_dof = np.array(robot._ref_joint_vel_indexes)
-        fingers = robot._ref_gripper_joint_pos_indexes["right"]
+        fingers = self._fingers = robot._ref_gripper_joint_pos_indexes["right"]
         self._bodies = {o.name: m.body(env.task_objects[o.name].root_body).id for o in self.task.objects}
         self._free_qpos = {o.name: m.jnt_qposadr[m.joint(env.task_objects[o.name].joints[0]).id]
                            for o in self.task.objects if moves(o)}
@@ -67,8 +67,7 @@ class RobosuiteBackend(Backend):
         env.robots[0].init_qpos = self._start_joints(np.asarray(initial.tcp_pos))
         env.reset()
         half = self.task.closed_finger_width() / 2
-        fingers = env.robots[0]._ref_gripper_joint_pos_indexes["right"]
-        d.qpos[fingers] = (half, -half)
+        d.qpos[self._fingers] = (half, -half)
         mujoco.mj_kinematics(m, d)
         tcp = d.site_xpos[self._tcp].copy()
         for obj in self.task.objects:

@@ -40,18 +40,6 @@ class BranchPlan:
             raise ValueError(f"a branch plan needs points, actions >= 1, sigma >= 0 and hold > 0; got {self}")
 
 
-def _finish(env, policy: Policy, obs: np.ndarray, seed: int, observations: list, actions: list) -> Episode:
-    """Run ``policy`` from ``obs`` to the end of the episode, recording every pair."""
-    while True:
-        action = np.asarray(policy(obs), dtype=np.float64)
-        observations.append(np.asarray(obs, np.float32))
-        actions.append(action.astype(np.float32))
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            return Episode(seed, dict(info["robustness"]), info.get("sim_error"), len(observations),
-                           np.array(observations), np.array(actions))
-
-
 def _undecided_steps(task, observations: np.ndarray) -> np.ndarray:
     """Steps whose outcome some spec's running robustness does not fix yet: a branch from a
     decided state (◇ already met, □ already broken) ends with the base's label whatever it does."""
@@ -63,26 +51,32 @@ def _undecided_steps(task, observations: np.ndarray) -> np.ndarray:
     return np.flatnonzero(~fixed)
 
 
-def _base_episode(env, policy: Policy, seed: int, snapshot_at: set[int]) -> tuple[Episode, dict[int, tuple]]:
-    """The policy alone from ``env.reset(seed)``, with a snapshot (and the policy's state) at
-    each step of ``snapshot_at``."""
-    reset_policy(policy, seed)
-    obs, _ = env.reset(seed=seed)
+def _finish(env, policy: Policy, obs: np.ndarray, seed: int,
+            snapshot_at: frozenset[int] = frozenset()) -> tuple[Episode, dict[int, tuple]]:
+    """Run ``policy`` from ``obs`` (step ``env``'s current step) to the end of the episode,
+    recording every pair, with a snapshot (and the policy's state) at each step of
+    ``snapshot_at``."""
     saved: dict[int, tuple] = {}
     observations: list = []
     actions: list = []
-    for t in range(env.task.horizon):
-        if t in snapshot_at:
-            saved[t] = (env.snapshot(), obs.copy(), copy.deepcopy(policy))
+    while True:
+        if env.elapsed_steps in snapshot_at:
+            saved[env.elapsed_steps] = (env.snapshot(), obs.copy(), copy.deepcopy(policy))
         action = np.asarray(policy(obs), dtype=np.float64)
         observations.append(np.asarray(obs, np.float32))
         actions.append(action.astype(np.float32))
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
-            break
-    episode = Episode(seed, dict(info["robustness"]), info.get("sim_error"), len(observations),
-                      np.array(observations), np.array(actions))
-    return episode, saved
+            episode = Episode(seed, dict(info["robustness"]), info.get("sim_error"), len(observations),
+                              np.array(observations), np.array(actions))
+            return episode, saved
+
+
+def _base_episode(env, policy: Policy, seed: int, snapshot_at: set[int]) -> tuple[Episode, dict[int, tuple]]:
+    """The policy alone from ``env.reset(seed)``, snapshotted at the steps of ``snapshot_at``."""
+    reset_policy(policy, seed)
+    obs, _ = env.reset(seed=seed)
+    return _finish(env, policy, obs, seed, frozenset(snapshot_at))
 
 
 def branch_episodes(env, policy: Policy, seed: int, plan: BranchPlan, rng: np.random.Generator) -> list[Episode]:
@@ -103,7 +97,7 @@ def branch_episodes(env, policy: Policy, seed: int, plan: BranchPlan, rng: np.ra
             env.restore(snapshot)
             noisy = NoisyPolicy(copy.deepcopy(start_policy), plan.sigma, rng, env.action_space.low,
                                 env.action_space.high, dt=env.task.dt, window=(t, t + hold))
-            episodes.append(_finish(env, noisy, start_obs, seed, [], []))
+            episodes.append(_finish(env, noisy, start_obs, seed)[0])
         env.discard(snapshot)
     return episodes
 

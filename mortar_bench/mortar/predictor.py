@@ -72,8 +72,8 @@ def split_trajectories(n: int, seed: int, groups: Sequence[int] | None = None) -
     groups = np.asarray(groups)
     if groups.shape != (n,):
         raise ValueError(f"groups must give one id per trajectory ({n}), got shape {groups.shape}")
-    parts = split_trajectories(len(np.unique(groups)), seed)
     ids = np.unique(groups)
+    parts = split_trajectories(len(ids), seed)
     return tuple(np.flatnonzero(np.isin(groups, ids[p])) for p in parts)
 
 
