@@ -243,7 +243,7 @@ def _cmd_repair_eval(args: argparse.Namespace) -> int:
     else:
         print(f"{report['task']} ({report['backend']}), {report['policy']} policy with noise σ = {report['sigma']:.3g}, "
               f"{report['episodes']} episodes, {report['spec']} spec, α = {report['alpha']:g}")
-        print(f"  success without repair {report['success_original']:.2f}, with MORTAR {report['success_repaired']:.2f}")
+        print(f"  success without repair {report['success_original']:.2f}, with {report['repairer']} {report['success_repaired']:.2f}")
         print(f"  repaired {report['repair_rate']:.1%} of steps, {report['repair_seconds_per_step'] * 1e6:.0f} µs per step")
     return 0
 
@@ -398,12 +398,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_json(p)
     p.set_defaults(func=_cmd_fit_safeexp)
 
-    p = sub.add_parser("repair-eval", help="success of the noisy policy without and with MORTAR, on the same noise")
+    p = sub.add_parser("repair-eval", help="success of the noisy policy without and with a repairer, on the same noise")
     p.add_argument("--predictor", required=True, help="a checkpoint written by `mortar-bench fit`")
     p.add_argument("--episodes", type=_positive_int, default=100, help="episodes (default: 100)")
     p.add_argument("--alpha", type=float, default=ALPHA, help=f"patch scale α (default: {ALPHA:g})")
-    p.add_argument("--repairer", choices=("mortar", "sham"), default="mortar",
-                   help="mortar, or sham: the same monitor and step budget with random step signs (default: mortar)")
+    p.add_argument("--repairer", default="mortar",
+                   help="a repairer that needs only the predictor: mortar, sham (the same monitor and step budget "
+                        "with random step signs), nm3, co100, ... (`mortar-bench list`; default: mortar)")
     p.add_argument("--noise", type=float, default=None, help="noise σ (default: the predictor's dataset σ)")
     p.add_argument("--seed", type=int, default=0, help="offset of the evaluation seeds (default: 0)")
     _add_jobs(p)

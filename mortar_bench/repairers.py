@@ -15,7 +15,7 @@ from typing import Any, Callable
 import numpy as np
 
 from mortar_bench.mortar.predictor import FastPredictor
-from mortar_bench.mortar.repair import MortarRepairer, Repairer, ShamRepairer, finite_input
+from mortar_bench.mortar.repair import ALPHA, MortarRepairer, Repairer, ShamRepairer, finite_input
 from mortar_bench.tasks import UnknownNameError
 
 ENTRY_POINT_GROUP = "mortar_bench.repairers"
@@ -25,11 +25,14 @@ ENTRY_POINT_GROUP = "mortar_bench.repairers"
 class Artefacts:
     """What a cell has fitted for its repairers: MORTAR's predictor (``FastPredictor``)
     and, where a method needs them, the SafeExp safety layer and the BIM settings chosen on
-    validation seeds (``{"epsilon": ..., "iterations": ...}``, for ``mortar+``)."""
+    validation seeds (``{"epsilon": ..., "iterations": ...}``, for ``mortar+``). ``alpha`` is
+    the patch scale α every predictor-based repairer applies (paper §3.3), so that a study of
+    α (``repair-eval --alpha``) goes through the same factories as the harness."""
 
     predictor: FastPredictor | None = None
     safety_layer: Any = None
     bim_settings: dict[str, Any] | None = None
+    alpha: float = ALPHA
 
     def need(self, what: str, method: str) -> Any:
         value = getattr(self, what)
@@ -56,7 +59,8 @@ def _optimiser(method: str, iterations: int) -> Factory:
     def build(artefacts: Artefacts) -> Repairer:
         from mortar_bench.baselines.optimisers import OptimiserRepairer
 
-        return OptimiserRepairer(artefacts.need("predictor", f"{method}({iterations})"), method, iterations)
+        return OptimiserRepairer(artefacts.need("predictor", f"{method}({iterations})"), method, iterations,
+                                 alpha=artefacts.alpha)
 
     return build
 
@@ -83,9 +87,9 @@ class RepairerEntry:
 
 BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("none", lambda artefacts: NoRepair(), "the original policy's action, unchanged", needs=()),
-    RepairerEntry("mortar", lambda artefacts: MortarRepairer(artefacts.need("predictor", "mortar")),
+    RepairerEntry("mortar", lambda artefacts: MortarRepairer(artefacts.need("predictor", "mortar"), alpha=artefacts.alpha),
                   "MORTAR: targeted BIM on the action, 3 steps of ε = 0.1 (paper §3.3)"),
-    RepairerEntry("mortar+", lambda artefacts: MortarRepairer(artefacts.need("predictor", "mortar+"),
+    RepairerEntry("mortar+", lambda artefacts: MortarRepairer(artefacts.need("predictor", "mortar+"), alpha=artefacts.alpha,
                                                               **artefacts.need("bim_settings", "mortar+")),
                   "MORTAR with its step size ε and iteration count chosen per cell on validation seeds",
                   needs=("predictor", "bim_settings")),
@@ -95,7 +99,7 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("nm100", _optimiser("Nelder-Mead", 100), "MORTAR's repair problem, Nelder-Mead, 100 iterations"),
     RepairerEntry("co3", _optimiser("COBYLA", 3), "MORTAR's repair problem, COBYLA, 3 evaluations"),
     RepairerEntry("co100", _optimiser("COBYLA", 100), "MORTAR's repair problem, COBYLA, 100 evaluations"),
-    RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham")),
+    RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham"), alpha=artefacts.alpha),
                   "control: MORTAR's monitor and step budget with random step signs instead of ∇ₐM's",
                   needs=("predictor",)),
 )
@@ -133,3 +137,8 @@ def make_repairer(name: str, artefacts: Artefacts) -> Repairer:
     if name not in entries:
         raise UnknownNameError(f"unknown repairer {name!r}; choose one of: {', '.join(entries)}")
     return entries[name].load()(artefacts)
+
+
+def predictor_only_repairers() -> list[str]:
+    """The repairers that a fitted predictor alone can build (what ``repair-eval`` runs)."""
+    return [name for name, entry in repairer_entries().items() if set(entry.needs) <= {"predictor"} and entry.needs]

@@ -33,13 +33,14 @@ def _run(job: _Job, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
     from mortar_bench.env import MortarEnv
     from mortar_bench.mortar.collect import NoisyPolicy
     from mortar_bench.mortar.predictor import TrainedPredictor
-    from mortar_bench.mortar.repair import MortarRepairer, RepairedPolicy, ShamRepairer
+    from mortar_bench.mortar.repair import RepairedPolicy
     from mortar_bench.policies import make_policy
+    from mortar_bench.repairers import Artefacts, make_repairer
     from mortar_bench.rollout import run_episode
 
     trained = TrainedPredictor.load(job.predictor)
     spec = trained.meta["spec"]
-    repairer = (ShamRepairer if job.repairer == "sham" else MortarRepairer)(trained.fast(), alpha=job.alpha)
+    repairer = make_repairer(job.repairer, Artefacts(predictor=trained.fast(), alpha=job.alpha))
     env = MortarEnv(job.task, backend=job.backend)
     rows = []
     base_policy = make_policy(job.policy, env.task, backend=job.backend)
@@ -61,11 +62,17 @@ def _run(job: _Job, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
 
 def evaluate_repair(predictor: str, episodes: int, alpha: float, sigma: float | None = None, jobs: int = 1,
                     seed: int = 0, repairer: str = "mortar") -> dict[str, Any]:
-    """Success of the noisy policy the predictor was trained for, without and with repair;
-    ``repairer`` ``sham`` keeps MORTAR's monitor and step budget with random step signs."""
-    if repairer not in ("mortar", "sham"):
-        raise ValueError(f"repair-eval runs mortar or sham, not {repairer!r}")
+    """Success of the noisy policy the predictor was trained for, without and with
+    ``repairer``: any registered repairer that the predictor alone can build (``mortar``,
+    the ``sham`` control, the optimisers, a user's own)."""
     from mortar_bench.mortar.predictor import TrainedPredictor
+    from mortar_bench.repairers import predictor_only_repairers
+    from mortar_bench.tasks import UnknownNameError
+
+    choices = predictor_only_repairers()
+    if repairer not in choices:
+        raise UnknownNameError(f"repair-eval cannot run {repairer!r}: it needs more than a predictor; "
+                         f"choose one of: {', '.join(choices)}")
 
     meta = TrainedPredictor.load(predictor).meta
     sigma = float(meta["sigma"]) if sigma is None else sigma

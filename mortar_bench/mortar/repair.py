@@ -161,6 +161,7 @@ class ShamRepairer(MortarRepairer):
     def _ascent_signs(self, predictor: FastPredictor, cache) -> np.ndarray:
         return self._coins.choice((-1.0, 1.0), size=len(self.a_min))
 
+
 class TorchMortarRepairer:
     """The straightforward implementation with torch autograd: the reference the fast
     path is checked against and the baseline of the speed benchmark."""

@@ -77,6 +77,17 @@ def test_fit_then_repair_eval(dataset, tmp_path):
     assert result["success_original"] == np.mean(np.array(alone) > 0)
     assert result["repair_rate"] > 0 and result["robustness_repaired"] != result["robustness_original"]
 
+    # any repairer a predictor alone can build runs, through the registry
+    code, out, err = cli("repair-eval", "--predictor", report["predictor"], "--episodes", "4",
+                         "--repairer", "nm3", "--jobs", "1", "--json")
+    assert code == 0, err
+    optimised = json.loads(out)
+    assert optimised["repairer"] == "nm3" and optimised["repair_rate"] > 0
+    assert optimised["robustness_original"] == result["robustness_original"]
+    assert optimised["robustness_repaired"] != result["robustness_repaired"]
+    code, _, err = cli("repair-eval", "--predictor", report["predictor"], "--repairer", "safeexp")
+    assert code == 2 and "needs more than a predictor" in err and "mortar, " in err and "sham" in err
+
 
 def test_fit_refuses_one_class_data(tmp_path):
     path = tmp_path / "clean.npz"

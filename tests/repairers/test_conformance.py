@@ -2,6 +2,7 @@
 interface and info keys, finite output inside the action bounds, bad input refused,
 determinism, safe actions untouched by the monitor-based ones, and for the optimisers a
 repaired action that scores at least as high on M as the original."""
+import dataclasses
 import re
 
 import numpy as np
@@ -113,6 +114,25 @@ def test_cobyla_moves_within_three_evaluations(artefacts):
         if info["repaired"]:
             moved.append(np.max(np.abs(out - a)))
     assert moved and 0 < np.median(moved) <= 0.2
+
+
+@pytest.mark.parametrize("name", sorted(n for n, e in repairer_entries().items() if "predictor" in e.needs))
+def test_the_patch_scale_reaches_every_predictor_based_repairer(name, artefacts):
+    """α scales the patch a − a₀ (paper §3.3): half the scale, half the move, for actions
+    whose patch stays inside the box."""
+    half = make_repairer(name, dataclasses.replace(artefacts, alpha=0.5))
+    full = make_repairer(name, artefacts)
+    low, high = (np.asarray(artefacts.predictor.meta[k]) for k in ("a_min", "a_max"))
+    centre = (low + high) / 2
+    compared = 0
+    for o in pairs(40)[0]:
+        out_full, info = full.repair(o, centre)
+        out_half, _ = half.repair(o, centre)
+        inside = (out_full > low + 1e-9) & (out_full < high - 1e-9)  # the box clips what leaves it
+        if info["repaired"]:
+            np.testing.assert_allclose((out_half - centre)[inside], 0.5 * (out_full - centre)[inside], atol=1e-9)
+            compared += np.any(out_full[inside] != centre[inside])
+    assert compared >= 5
 
 
 def test_unknown_names_list_the_choices(artefacts):
