@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -294,17 +294,26 @@ class CellResult:
     pipeline: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
     fault: Fault | None = None  # with every parameter resolved (action-noise's σ from the dataset)
+    #: the earlier result this one adds methods to (see :func:`reusable_methods`): its
+    #: provenance stays the cell's, and each addition is listed under "extensions"
+    extends: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
         from mortar_bench.mortar.collect import code_version
 
+        made = {"code_version": code_version(), "code_digest": code_digest(), "machine": machine()}
+        extensions = []
+        if self.extends is not None:
+            added = [m for m in self.config.methods if m not in self.extends["methods"]]
+            extensions = [*self.extends.get("extensions", []), {"methods": added, **made, "seconds": self.seconds}]
+            made = {k: self.extends[k] for k in made}
         return {"format": "mortar-bench cell", "format_version": 1, "cell_id": self.config.cell_id,
                 "config": {**asdict(self.config), "methods": list(self.config.methods)},
                 "profile": get_profile(self.config.profile).as_dict(),
                 "fault": _fault_json(self.fault or Fault.parse(self.config.fault)),
-                "status": self.status, "reason": self.reason, "code_version": code_version(),
-                "code_digest": code_digest(), "machine": machine(), "seconds": self.seconds, "pipeline": self.pipeline,
-                "methods": self.methods}
+                "status": self.status, "reason": self.reason, **made,
+                "seconds": self.seconds + (self.extends["seconds"] if self.extends else 0.0),
+                "pipeline": self.pipeline, "methods": self.methods, "extensions": extensions}
 
 
 def machine() -> dict[str, Any]:
@@ -358,15 +367,17 @@ def tuned_bim(config: CellConfig, profile: Profile, fault: Fault, predictor_path
                                            "seeds": [seeds[0], len(seeds)], "candidates": BIM_CANDIDATES}, make)
 
 
-def run_cell(config: CellConfig, cache: Cache | None = None, jobs: int = 1, progress: bool = False) -> CellResult:
+def run_cell(config: CellConfig, cache: Cache | None = None, jobs: int = 1, progress: bool = False,
+             earlier: dict[str, Any] | None = None) -> CellResult:
     """Evaluate ``config``; a degenerate pipeline is a ``failed`` result with its reason,
-    not an exception, so a sweep goes on."""
+    not an exception, so a sweep goes on. ``earlier``: the cell's stored result, whose
+    methods are kept and not rerun when its pipeline still replays (:func:`reusable_methods`)."""
     config.validate()
     cache = cache or Cache()
     profile = get_profile(config.profile)
     start = time.perf_counter()
     try:
-        return _run(config, profile, cache, jobs, progress, start)
+        return _run(config, profile, cache, jobs, progress, start, earlier)
     except CellError as err:
         return CellResult(config, "failed", str(err), seconds=time.perf_counter() - start)
 
@@ -401,7 +412,28 @@ def prepare(config: CellConfig, cache: Cache, stage: str, jobs: int = 1, progres
         pass
 
 
-def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress: bool, start: float) -> CellResult:
+def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipeline: dict[str, Any]) -> dict[str, Any]:
+    """The method results of ``earlier`` (a stored result of the same cell) that a new run
+    would reproduce: only if its original episodes replay bit for bit and every model both
+    runs have is the same one (equal test metrics and repair bounds); otherwise none, and
+    the cell is evaluated anew. Adding a method to a finished cell thus costs that method's
+    episodes alone, and a changed pipeline can never be mixed into an old result."""
+    if not earlier or earlier.get("status") != "done":
+        return {}
+    old = earlier["methods"]["none"]["robustness_all_specs"]
+    if {s: [r["robustness"][s] for r in original] for s in old} != old:
+        return {}
+    fields = {"predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
+              "safety_layer": ("test_r2_next_constraint", "test_r2_constraint_change")}
+    for model, keys in fields.items():
+        if model in pipeline and model in earlier["pipeline"]:
+            if any(pipeline[model][k] != earlier["pipeline"][model][k] for k in keys):
+                return {}
+    return {m: r for m, r in earlier["methods"].items() if m != "none"}
+
+
+def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress: bool, start: float,
+         earlier: dict[str, Any] | None = None) -> CellResult:
     noise = noise_level(config, profile, cache, jobs, progress)
     sigma = float(noise["sigma"])
     dataset, dataset_path = dataset_for(config, profile, sigma, cache, jobs, progress)
@@ -418,12 +450,6 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
                       str(predictor_path) if predictor_path else None, str(layer_path) if layer_path else None,
                       tuple(sorted(tuned["chosen"].items())) if tuned else None)
     original = original_episodes(config, profile, fault, cache, jobs, progress)
-    desc = _desc(config)
-    others = [m for m in config.methods if m != "none"]
-    rows = _evaluate(job, [(m, s) for m in others for s in seeds], jobs, progress, f"{desc} {'/'.join(others)}")
-    by_method = {"none": original, **{m: [r for r in rows if r["method"] == m] for m in others}}
-    baseline = np.array([r["robustness"][config.spec] > 0 for r in original])
-    methods = {m: _method_result(by_method[m], config.spec, None if m == "none" else baseline) for m in config.methods}
     pipeline: dict[str, Any] = {
         "sigma": sigma, "noise_search": noise.get("search", []), "dataset": dataset_path.name,
         "dataset_trajectories": dataset.n_trajectories, "dataset_dropped_sim_errors": dataset.meta.get("dropped_sim_errors", 0),
@@ -440,7 +466,23 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     if layer is not None:
         pipeline["safety_layer"] = {"file": layer_path.name, **{k: layer.meta[k] for k in (
             "constraints", "test_r2_next_constraint", "test_r2_constraint_change")}}
-    return CellResult(config, "done", None, methods, pipeline, time.perf_counter() - start, fault)
+    kept = reusable_methods(earlier, original, pipeline)
+    others = [m for m in config.methods if m != "none" and m not in kept]
+    desc = _desc(config)
+    rows = _evaluate(job, [(m, s) for m in others for s in seeds], jobs, progress, f"{desc} {'/'.join(others)}")
+    by_method = {"none": original, **{m: [r for r in rows if r["method"] == m] for m in others}}
+    baseline = np.array([r["robustness"][config.spec] > 0 for r in original])
+    methods = {m: _method_result(by_method[m], config.spec, None if m == "none" else baseline)
+               for m in ("none", *others)}
+    if kept:  # the earlier methods first, in their order, then the added ones
+        order = [*earlier["config"]["methods"], *(m for m in config.methods if m not in earlier["methods"])]
+        methods = {m: kept.get(m, methods.get(m)) for m in order}
+        pipeline = {**earlier["pipeline"], **pipeline}
+        config = replace(config, methods=tuple(order))
+    else:
+        methods = {m: methods[m] for m in config.methods}
+    return CellResult(config, "done", None, methods, pipeline, time.perf_counter() - start, fault,
+                      earlier if kept else None)
 
 
 _TIMES = ("policy_seconds", "repair_seconds", "step_seconds")

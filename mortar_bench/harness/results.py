@@ -32,15 +32,19 @@ def read_cell(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def finished(folder: str | Path, config: CellConfig) -> dict[str, Any] | None:
-    """The stored result of ``config`` if it is done and covers all its methods."""
+def stored(folder: str | Path, config: CellConfig) -> dict[str, Any] | None:
+    """The stored result of ``config``'s cell if it is done, with whatever methods it has."""
     path = cell_path(folder, config)
     if not path.exists():
         return None
     data = read_cell(path)
-    if data["status"] != "done" or not set(config.methods) <= set(data["methods"]):
-        return None
-    return data
+    return data if data["status"] == "done" else None
+
+
+def finished(folder: str | Path, config: CellConfig) -> dict[str, Any] | None:
+    """The stored result of ``config`` if it is done and covers all its methods."""
+    data = stored(folder, config)
+    return data if data is not None and set(config.methods) <= set(data["methods"]) else None
 
 
 def read_cells(folder: str | Path) -> list[dict[str, Any]]:

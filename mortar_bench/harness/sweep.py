@@ -5,7 +5,8 @@ noise levels (one per policy), then datasets and the original policy's episodes 
 policy, seed and fault), then the cells, one per worker. Workers return each cell's result
 and the driver writes it atomically, so an interrupted sweep (Ctrl-C, a killed worker, a
 lost Ray node) keeps every finished cell and leaves no half-written file; rerunning it
-runs only the cells that are missing or failed. A cell that fails inside (a simulator
+runs only the cells that are missing or failed, and a finished cell asked for more methods
+runs only those (when its pipeline still replays). A cell that fails inside (a simulator
 error, a degenerate dataset, a bug) is recorded as failed with its reason and does not
 stop the others. The cache folder must be shared by the workers for the waves to help;
 on a cluster without a shared disk each node makes what it lacks, which gives the same
@@ -22,7 +23,7 @@ from tqdm import tqdm
 
 from mortar_bench.harness.cache import DEFAULT_DIR, Cache
 from mortar_bench.harness.cell import CellConfig, CellResult, prepare, run_cell
-from mortar_bench.harness.results import finished, write_cell
+from mortar_bench.harness.results import finished, stored, write_cell
 
 EXECUTORS = ("local", "ray")
 
@@ -45,12 +46,13 @@ def prepare_task(config: dict[str, Any], stage: str, cache_dir: str, fresh: bool
     prepare(_config(config), Cache(cache_dir, fresh), stage)
 
 
-def cell_task(config: dict[str, Any], cache_dir: str) -> dict[str, Any]:
-    """The cell's result as JSON; an unexpected error inside becomes a failed result."""
+def cell_task(config: dict[str, Any], cache_dir: str, earlier: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The cell's result as JSON; an unexpected error inside becomes a failed result.
+    ``earlier``: its stored result, whose methods are kept if its pipeline replays."""
     cfg = _config(config)
     start = time.perf_counter()
     try:
-        result = run_cell(cfg, Cache(cache_dir))
+        result = run_cell(cfg, Cache(cache_dir), earlier=earlier)
     except Exception as err:  # noqa: BLE001 - recorded with its reason; the sweep goes on
         last = traceback.format_exception_only(type(err), err)[-1].strip()
         result = CellResult(cfg, "failed", f"{type(err).__name__} in the cell: {last}",
@@ -189,7 +191,8 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
             wave = pool.map_unordered(prepare_task, args)
             for _ in tqdm(wave, total=len(args), desc=f"sweep: {stage}", unit="job", disable=not progress, leave=False):
                 pass
-        args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir)) for c in todo]
+        args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir), None if fresh else stored(out, c))
+                for c in todo]
         bar = tqdm(total=len(todo), desc="sweep: cells", unit="cell", disable=not progress)
         for i, result, err in pool.map_unordered(cell_task, args):
             config = todo[i]

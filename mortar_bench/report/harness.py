@@ -273,8 +273,11 @@ def _provenance(cells: list[dict]) -> str:
     profiles = sorted({c["config"]["profile"] for c in cells})
     versions = sorted({c["code_version"] for c in cells})
     digests: dict[str, list[str]] = {}
-    for c in cells:  # the digest of the package's code that made the cell: one per code change
-        digests.setdefault(c.get("code_digest", "?")[:12], []).append(f"{c['config']['backend']} {c['config']['task']}")
+    for c in cells:  # the digest of the package's code that made the cell, and of each method added to it later
+        where = f"{c['config']['backend']} {c['config']['task']}"
+        digests.setdefault(c.get("code_digest", "?")[:12], []).append(where)
+        for extension in c.get("extensions", []):
+            digests.setdefault(extension["code_digest"][:12], []).append(f"{where} ({', '.join(extension['methods'])})")
     code = "; ".join(f"`{d}` ({len(v)} cells: {', '.join(sorted(set(v)))})" for d, v in sorted(digests.items()))
     dates = sorted(c.get("machine", {}).get("date", "?") for c in cells)
     return (f"{len(cells)} cell files ({sum(c['status'] == 'done' for c in cells)} done); profiles: {', '.join(profiles)}; "
@@ -313,16 +316,17 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         ("The reading takes the first that applies: a significant change (exact McNemar, 95 %); Ori already at "
          "0.95 or more; otherwise no significant change, with the first diagnostic that stands out: one BIM step "
          "moving M by less than 5 % of its spread, or the monitor calling more than 30 % of unsafe test pairs safe. "
-         "A diagnostic beside a null result is a lead, not a cause: where `mortar+` ran, larger or more BIM steps "
-         "chosen on validation seeds did not beat the paper's. Diagnostics are means over the row's seeds."),
+         "A diagnostic beside a null result is a lead, not a cause. Diagnostics are means over the row's seeds."),
         "### Aggregates", aggregates(baseline, rq2) if baseline else "–\n",
     ]
-    variants = _methods_present(cells, ("none", "mortar", "mortar+"))
-    if "mortar+" in variants:
-        sections += ["## MORTAR variants", comparison_table(baseline, variants, paper=False),
+    variants = _methods_present(cells, ("none", "mortar", "mortar+", "sham"))
+    if len(variants) > 2:
+        sections += ["## MORTAR variants and the sham control", comparison_table(baseline, variants, paper=False),
                      "`mortar+` takes ε and the iteration count chosen per cell on validation seeds (disjoint from the "
                      "evaluation seeds) among (0.1, 3), (0.1, 10), (0.3, 3), (0.3, 10), the paper's first; the choices "
-                     "and their validation success are in each cell file under `pipeline.bim_settings`."]
+                     "and their validation success are in each cell file under `pipeline.bim_settings`. `sham` flags "
+                     "the same steps as MORTAR and spends the same step budget in random directions: where MORTAR "
+                     "does no better than the sham, its effect is that of perturbing the flagged steps, not of ∇ₐM."]
     if len(rq3) > 2:
         sections += ["## RQ3: optimisers for MORTAR's repair problem", comparison_table(baseline, rq3),
                      timing_table(baseline, rq3)]

@@ -123,3 +123,44 @@ def test_mortar_plus_chooses_its_settings_on_validation_seeds_only(cache_dir):
     assert tuned["seeds"] == [VALIDATION_SEED_OFFSET, TINY.validation]  # disjoint from the evaluation seeds
     assert result.pipeline["eval_seeds"][0] == EVAL_SEED_OFFSET
     assert len(result.methods["mortar+"]["robustness"]) == TINY.episodes
+
+
+def _evaluated(monkeypatch):
+    """Record the (method, seed) items the cell evaluates."""
+    from mortar_bench.harness import cell as cell_module
+
+    items, evaluate = [], cell_module._evaluate
+    monkeypatch.setattr(cell_module, "_evaluate", lambda job, todo, *a: items.extend(todo) or evaluate(job, todo, *a))
+    return items
+
+
+def test_a_finished_cell_asked_for_more_methods_runs_only_those(cells, cache_dir, monkeypatch):
+    (_, _, stored), = cells[0][:1]
+    items = _evaluated(monkeypatch)
+    config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "mortar", "sham"),
+                        profile="smoke")
+    result = run_cell(config, Cache(cache_dir), earlier=stored)
+    assert {m for m, _ in items} == {"sham"}  # the original episodes come from the cache, the rest from the file
+    assert list(result.methods) == ["none", "safeexp", "mortar", "sham"] == list(result.config.methods)
+    for m in ("none", "safeexp", "mortar"):
+        assert result.methods[m]["robustness_all_specs"] == stored["methods"][m]["robustness_all_specs"]
+    data = result.to_json()
+    assert data["code_digest"] == stored["code_digest"] and data["machine"] == stored["machine"]
+    assert [e["methods"] for e in data["extensions"]] == [["sham"]] and data["extensions"][0]["code_digest"]
+    assert data["seconds"] > stored["seconds"]
+
+
+@pytest.mark.parametrize("change", ["original episodes", "predictor"])
+def test_an_earlier_result_whose_pipeline_does_not_replay_is_not_kept(cells, cache_dir, monkeypatch, change):
+    (_, _, stored), = cells[0][:1]
+    earlier = json.loads(json.dumps(stored))
+    if change == "original episodes":
+        earlier["methods"]["none"]["robustness_all_specs"]["standard"][0] += 1e-9
+    else:
+        earlier["pipeline"]["predictor"]["psi_max"] += 1e-9
+    items = _evaluated(monkeypatch)
+    config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "mortar", "sham"),
+                        profile="smoke")
+    result = run_cell(config, Cache(cache_dir), earlier=earlier)
+    assert {m for m, _ in items} == {"mortar", "sham"} and list(result.methods) == ["none", "mortar", "sham"]
+    assert result.to_json()["extensions"] == []

@@ -40,6 +40,20 @@ def test_local_pool_runs_every_cell_then_skips_them(local_run):
     assert sorted(again.skipped) == sorted(summary.done) and not again.done
 
 
+def test_a_sweep_asked_for_one_more_method_adds_it_to_the_finished_cells(local_run, tmp_path):
+    import shutil
+
+    out, cache, _ = local_run
+    shutil.copytree(out, tmp_path / "cells")
+    more = [CellConfig(**{**c.__dict__, "methods": ("none", "safeexp", "mortar", "sham")}) for c in CONFIGS]
+    summary = sweep(more, tmp_path / "cells", "local", workers=1, cache_dir=cache)
+    assert sorted(summary.done) == sorted(c.cell_id for c in CONFIGS)
+    before, after = cell_files(out), cell_files(tmp_path / "cells")
+    for name, cell in after.items():
+        assert [e["methods"] for e in cell["extensions"]] == [["sham"]]
+        assert {m: cell["methods"][m] for m in before[name]["methods"]} == before[name]["methods"]
+
+
 def test_ray_gives_the_same_cell_files_as_the_local_pool(local_run, tmp_path):
     ray = pytest.importorskip("ray")
     out, _, _ = local_run
@@ -58,10 +72,10 @@ def test_ray_gives_the_same_cell_files_as_the_local_pool(local_run, tmp_path):
 def test_a_failing_cell_is_recorded_and_rerun_the_others_go_on(tmp_path, monkeypatch):
     real = sweep_module.run_cell
 
-    def flaky(config, cache):
+    def flaky(config, cache, earlier=None):
         if config.spec == "strict":
             raise RuntimeError("simulated simulator crash")
-        return real(config, cache)
+        return real(config, cache, earlier=earlier)
 
     monkeypatch.setattr(sweep_module, "run_cell", flaky)
     out = tmp_path / "cells"

@@ -45,7 +45,9 @@ def folder(tmp_path):
     cells.mkdir()
     specs = [cell("mujoco", "peg_in_hole", "standard", 0, {"none": 14, "safeexp": 12, "mortar": 18}),
              cell("mujoco", "peg_in_hole", "standard", 1, {"none": 16, "safeexp": 12, "mortar": 18}),
-             cell("pybullet", "peg_in_hole", "standard", 0, {"none": 10, "safeexp": 10, "mortar": 11}),
+             {**cell("pybullet", "peg_in_hole", "standard", 0, {"none": 10, "safeexp": 10, "mortar": 11, "sham": 9}),
+              "code_digest": "abcdefabcdef0000",
+              "extensions": [{"methods": ["sham"], "code_digest": "feedfacecafe0000", "seconds": 1.0}]},
              cell("mujoco", "peg_in_hole", "standard", 0, {"none": 5, "safeexp": 6, "mortar": 9}, fault="delay")]
     for c in specs:
         (cells / f"{c['cell_id']}.json").write_text(json.dumps(c))
@@ -72,12 +74,15 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     assert "+6 −0 (0.031)" in why["mujoco"] and why["mujoco"].endswith("| gain |")
     assert why["pybullet"].endswith("| no significant change; BIM step < 5 % of M's spread |")
     for heading in ("## RQ1", "## RQ2", "### Per-step time", "### Aggregates", "## Across simulators",
-                    "## Fault: delay", "## Failed cells", "## Plots"):
+                    "## MORTAR variants and the sham control", "## Fault: delay", "## Failed cells", "## Plots"):
         assert heading in report
+    # a method added to a finished cell later is listed under the code that made it
+    assert "`abcdefabcdef` (1 cells: pybullet peg_in_hole)" in report
+    assert "`feedfacecafe` (1 cells: pybullet peg_in_hole (sham))" in report
     assert "noise search: boom" in report and "CPU X, 2 cores" in report
     with open(folder / "out" / "cells.csv") as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == 4 * 3 + 1 and {r["method"] for r in rows} == {"none", "safeexp", "mortar", ""}
+    assert len(rows) == 4 * 3 + 1 + 1 and {r["method"] for r in rows} == {"none", "safeexp", "mortar", "sham", ""}
     for name in ("success.png", "repair_time.png"):
         assert (folder / "out" / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
