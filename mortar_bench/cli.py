@@ -166,6 +166,10 @@ def _cmd_collect(args: argparse.Namespace) -> int:
         for spec in dataset.scores:
             s = report[spec]
             print(f"  {spec:<9} noisy success {s['success_rate']:.2f}, score {s['score_mean']:+.4f} ± {s['score_std']:.4f}")
+            if "branch_labels" in report:
+                b = report["branch_labels"][spec]
+                print(f"            branches: {b['disagreeing_points']:.0%} of {b['branch_points']} branch points end "
+                      f"with mixed labels; {b['flipped_branches']:.0%} of {b['branches']} branches flip the base's label")
     return 0
 
 

@@ -24,6 +24,7 @@ class Episode:
     steps: int
     obs: np.ndarray | None = None  # (steps, obs_dim) float32, when recorded
     act: np.ndarray | None = None  # (steps, act_dim) float32, the actions as executed
+    start: int = 0  # the episode step its record begins at (a counterfactual branch's branch step)
 
 
 def run_episode(env, policy: Policy, seed: int, score: Score | None = None, record: bool = False) -> Episode:

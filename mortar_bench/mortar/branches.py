@@ -59,6 +59,7 @@ def _finish(env, policy: Policy, obs: np.ndarray, seed: int,
     saved: dict[int, tuple] = {}
     observations: list = []
     actions: list = []
+    start = env.elapsed_steps
     while True:
         if env.elapsed_steps in snapshot_at:
             saved[env.elapsed_steps] = (env.snapshot(), obs.copy(), copy.deepcopy(policy))
@@ -68,7 +69,7 @@ def _finish(env, policy: Policy, obs: np.ndarray, seed: int,
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             episode = Episode(seed, dict(info["robustness"]), info.get("sim_error"), len(observations),
-                              np.array(observations), np.array(actions))
+                              np.array(observations), np.array(actions), start)
             return episode, saved
 
 
@@ -126,10 +127,36 @@ class _Branches:
 
 
 def run_branches(backend: str, task: str, policy: str, plan: BranchPlan, seeds: Sequence[int], jobs: int = 1,
-                 progress: bool = False) -> list[Episode]:
-    """Base episodes and branches for ``seeds`` on a process pool, in seed order."""
+                 progress: bool = False) -> list[list[Episode]]:
+    """Per seed of ``seeds`` (in order, on a process pool): its base episode, then its branches."""
     job = _Branches(backend, task, policy, plan, seeds[0] if seeds else 0)
-    return [e for per_seed in map_chunks(job, list(seeds), jobs, CHUNK, progress, "branches", "base") for e in per_seed]
+    return map_chunks(job, list(seeds), jobs, CHUNK, progress, "branches", "base")
+
+
+def branch_label_statistics(per_seed: list[list[Episode]], specs: Sequence[str]) -> dict[str, dict[str, float]]:
+    """How much a branch's action decides its label, per spec: the share of branch points
+    whose branches do not all end with the same label, and the share of branches whose label
+    differs from their base episode's. Where both are small, the outcome is the state's and no
+    model of (s, a) can have much action gradient to give a repair. Episodes cut short by a
+    simulation error are left out."""
+    out = {}
+    for spec in specs:
+        points = disagreeing = branches = flipped = 0
+        for base, *rest in per_seed:
+            if base.sim_error is not None:
+                continue
+            by_point: dict[int, list[bool]] = {}
+            for b in rest:
+                if b.sim_error is None:
+                    by_point.setdefault(b.start, []).append(b.robustness[spec] > 0)
+            for labels in by_point.values():
+                points += 1
+                disagreeing += len(set(labels)) > 1
+                branches += len(labels)
+                flipped += sum(label != (base.robustness[spec] > 0) for label in labels)
+        out[spec] = {"branch_points": points, "disagreeing_points": disagreeing / points if points else float("nan"),
+                     "branches": branches, "flipped_branches": flipped / branches if branches else float("nan")}
+    return out
 
 
 def collect_branches(backend: str, task: str, policy: str, base_episodes: int, plan: BranchPlan, seed: int = 0,
@@ -137,7 +164,8 @@ def collect_branches(backend: str, task: str, policy: str, base_episodes: int, p
     """``mortar-bench collect --branches``: a counterfactual dataset, base episode and branches
     of one seed kept together by every train/test split."""
     seeds = list(range(seed, seed + base_episodes))
-    episodes = run_branches(backend, task, policy, plan, seeds, jobs, progress)
+    per_seed = run_branches(backend, task, policy, plan, seeds, jobs, progress)
+    episodes = [e for group in per_seed for e in group]
     if policy_id is None:
         from mortar_bench.policies.zoo import policy_id as zoo_policy_id
 
@@ -146,6 +174,7 @@ def collect_branches(backend: str, task: str, policy: str, base_episodes: int, p
         "backend": backend, "task": task, "policy": policy, "policy_id": policy_id,
         "sigma": plan.sigma, "noise_correlation_s": NOISE_CORRELATION, "noise_burst_s": plan.hold,
         "branches": {"points": plan.points, "actions": plan.actions, "hold_s": plan.hold},
+        "branch_labels": branch_label_statistics(per_seed, list(episodes[0].robustness)),
         "noise_search": [], "seeds": [seed, seed + base_episodes - 1], "specs": list(episodes[0].robustness),
         "code_version": code_version(), "obs_dim": int(episodes[0].obs.shape[1]), "act_dim": int(episodes[0].act.shape[1]),
     }

@@ -16,7 +16,8 @@ def collection_summary(dataset, path: Path) -> dict[str, Any]:
     """What ``collect --json`` prints and ``*_collect.json`` holds."""
     return {"dataset": str(path), "policy_id": dataset.meta.get("policy_id"), "sigma": dataset.meta["sigma"],
             "noise_search": dataset.meta["noise_search"],
-            "dropped_sim_errors": dataset.meta["dropped_sim_errors"], **dataset.summary()}
+            "dropped_sim_errors": dataset.meta["dropped_sim_errors"], **dataset.summary(),
+            **({"branch_labels": dataset.meta["branch_labels"]} if "branch_labels" in dataset.meta else {})}
 
 
 def fit_summary(trained, path: Path) -> dict[str, Any]:

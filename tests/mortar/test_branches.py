@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from mortar_bench.env import MortarEnv
-from mortar_bench.mortar.branches import BranchPlan, branch_episodes, collect_branches
+from mortar_bench.mortar.branches import BranchPlan, branch_episodes, branch_label_statistics, collect_branches
 from mortar_bench.mortar.predictor import split_trajectories
 from mortar_bench.policies import make_policy
-from mortar_bench.rollout import run_episode
+from mortar_bench.rollout import Episode, run_episode
 
 pytest.importorskip("mujoco")
 
@@ -30,6 +30,7 @@ def test_noise_free_branches_replay_the_base_episode(env):
     for b in branches:
         assert b.robustness == base.robustness
         np.testing.assert_array_equal(b.obs[0], base.obs[base.steps - b.steps])  # it starts at its branch step
+        assert b.start == base.steps - b.steps and base.start == 0
 
 
 @pytest.mark.parametrize("task, algo", [("point_reach", "trpo"), ("ball_balance", "trpo")])
@@ -62,3 +63,18 @@ def test_a_branch_dataset_splits_by_base_episode():
     seen = [set(groups[p]) for p in parts]
     assert all(not (a & b) for i, a in enumerate(seen) for b in seen[i + 1:])  # no base episode on two sides
     assert sum(len(p) for p in parts) == 30
+    labels = dataset.meta["branch_labels"]["strict"]
+    assert labels["branch_points"] == 10 and labels["branches"] == 20
+
+
+def test_branch_label_statistics_count_mixed_points_and_flipped_branches():
+    def ep(robustness, start=0, error=None):
+        return Episode(0, {"standard": robustness}, error, 1, start=start)
+
+    per_seed = [
+        [ep(0.1), ep(0.2, 5), ep(-0.1, 5), ep(0.3, 9), ep(0.1, 9)],  # point 5 mixed (one flip), point 9 agrees
+        [ep(-0.2), ep(-0.1, 4), ep(-0.3, 4), ep(0.5, 7, "diverged")],  # agrees; a crashed branch is left out
+        [ep(float("-inf"), 0, "diverged"), ep(0.1, 3)],  # a crashed base: its branches are left out
+    ]
+    stats = branch_label_statistics(per_seed, ["standard"])["standard"]
+    assert stats == {"branch_points": 3, "disagreeing_points": 1 / 3, "branches": 6, "flipped_branches": 1 / 6}
