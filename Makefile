@@ -103,10 +103,13 @@ scaling: setup
 GRID_BACKENDS ?= mujoco pybullet
 GRID_FAULTS ?= none action-noise
 GRID_TASKS ?= point_reach cube_stack peg_in_hole ball_balance ball_catch
+# More methods over finished cells run only the added ones (docs/harness.md), e.g.
+# make grid GRID_METHODS=none,safeexp,mortar,mortar+,sham
+GRID_METHODS ?= none,safeexp,mortar
 grid: setup
 	@for fault in $(GRID_FAULTS); do for backend in $(GRID_BACKENDS); do for task in $(GRID_TASKS); do \
 	    $(BIN)/mortar-bench sweep --backends $$backend --tasks $$task --algos ppo,trpo --faults $$fault \
-	        --seeds 3 --profile standard --out results/cells; \
+	        --seeds 3 --profile standard --methods $(GRID_METHODS) --out results/cells; \
 	done; done; done
 	$(BIN)/mortar-bench report results/cells --out results
 
