@@ -102,10 +102,15 @@ def _significance(s: dict[str, Any]) -> str:
     return f"+{s['gained']} −{s['lost']} p={s['p_value']:.2g}{star}"
 
 
-def comparison_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str], paper: bool = True) -> str:
+def comparison_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str], paper: bool = True,
+                     rows_with: Iterable[str] | None = None) -> str:
     """Rows backend × task × policy × spec (× fault); per method the success rate with its
     95 % Wilson interval, best per row in bold; then MORTAR against Ori on the same seeds
-    (episodes gained + and lost −, exact McNemar p, * below 0.05)."""
+    (episodes gained + and lost −, exact McNemar p, * below 0.05).
+
+    A row pools only the seeds whose cells carry every method it shows, so that methods added
+    to some seeds of a row (RQ3's optimisers on one seed, say) are compared on the same
+    episodes as the others; ``rows_with`` keeps only the rows that show one of those methods."""
     methods = list(methods)
     header = ["backend", "task", "policy", "spec", "fault", "profile", "episodes", *(LABELS.get(m, m) for m in methods)]
     paired = [m for m in methods if m != "none"]
@@ -115,7 +120,14 @@ def comparison_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for key in sorted(groups):
         backend, task, policy, spec, fault, profile = key
-        slots = groups[key]["methods"]
+        group = groups[key]
+        shown = [m for m in methods if m in group["methods"]]
+        if rows_with is not None and not set(shown) & set(rows_with):
+            continue
+        common = [c for c in group["cells"] if all(m in c["methods"] for m in shown)]
+        if len(common) < len(group["cells"]):
+            group = pooled(common)[key]
+        slots = group["methods"]
         summaries = {m: method_summary(slots[m]) for m in methods if m in slots}
         if not summaries:
             continue

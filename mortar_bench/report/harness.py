@@ -321,14 +321,16 @@ def write_report(folder: Path, out: Path) -> list[Path]:
     ]
     variants = _methods_present(cells, ("none", "mortar", "mortar+", "sham"))
     if len(variants) > 2:
-        sections += ["## MORTAR variants and the sham control", comparison_table(baseline, variants, paper=False),
+        sections += ["## MORTAR variants and the sham control",
+                     comparison_table(baseline, variants, paper=False, rows_with=("mortar+", "sham")),
                      "`mortar+` takes ε and the iteration count chosen per cell on validation seeds (disjoint from the "
                      "evaluation seeds) among (0.1, 3), (0.1, 10), (0.3, 3), (0.3, 10), the paper's first; the choices "
                      "and their validation success are in each cell file under `pipeline.bim_settings`. `sham` flags "
                      "the same steps as MORTAR and spends the same step budget in random directions: where MORTAR "
                      "does no better than the sham, its effect is that of perturbing the flagged steps, not of ∇ₐM."]
     if len(rq3) > 2:
-        sections += ["## RQ3: optimisers for MORTAR's repair problem", comparison_table(baseline, rq3),
+        sections += ["## RQ3: optimisers for MORTAR's repair problem",
+                     comparison_table(baseline, rq3, rows_with=RQ3_METHODS[2:]),
                      timing_table(baseline, rq3)]
     if len({k[0] for k in groups}) > 1:
         sections += ["## Across simulators", cross_backend_table(baseline, rq2)]

@@ -43,7 +43,7 @@ def cell(backend, task, spec, seed, rates, fault="none"):
 def folder(tmp_path):
     cells = tmp_path / "cells"
     cells.mkdir()
-    specs = [cell("mujoco", "peg_in_hole", "standard", 0, {"none": 14, "safeexp": 12, "mortar": 18}),
+    specs = [cell("mujoco", "peg_in_hole", "standard", 0, {"none": 14, "safeexp": 12, "mortar": 18, "sham": 15}),
              cell("mujoco", "peg_in_hole", "standard", 1, {"none": 16, "safeexp": 12, "mortar": 18}),
              {**cell("pybullet", "peg_in_hole", "standard", 0, {"none": 10, "safeexp": 10, "mortar": 11, "sham": 9}),
               "code_digest": "abcdefabcdef0000",
@@ -76,13 +76,18 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     for heading in ("## RQ1", "## RQ2", "### Per-step time", "### Aggregates", "## Across simulators",
                     "## MORTAR variants and the sham control", "## Fault: delay", "## Failed cells", "## Plots"):
         assert heading in report
+    # a method that only seed 0 carries is compared with the others on seed 0's episodes alone
+    variants = report.split("## MORTAR variants and the sham control")[1].split("\n## ")[0]
+    rows = [line.strip("| ").split(" | ") for line in variants.splitlines() if line.startswith("| mujoco")]
+    assert len(rows) == 1 and rows[0][4:7] == ["none", "quick", "20"]
+    assert rows[0][7].startswith("0.70 [") and rows[0][8].startswith("**0.90 [") and rows[0][9].startswith("0.75 [")
     # a method added to a finished cell later is listed under the code that made it
     assert "`abcdefabcdef` (1 cells: pybullet peg_in_hole)" in report
     assert "`feedfacecafe` (1 cells: pybullet peg_in_hole (sham))" in report
     assert "noise search: boom" in report and "CPU X, 2 cores" in report
     with open(folder / "out" / "cells.csv") as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == 4 * 3 + 1 + 1 and {r["method"] for r in rows} == {"none", "safeexp", "mortar", "sham", ""}
+    assert len(rows) == 4 * 3 + 2 + 1 and {r["method"] for r in rows} == {"none", "safeexp", "mortar", "sham", ""}
     for name in ("success.png", "repair_time.png"):
         assert (folder / "out" / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
