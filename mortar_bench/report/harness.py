@@ -336,8 +336,9 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         sections += ["## Across simulators", cross_backend_table(baseline, rq2)]
     for fault in faults:
         rows = {k: g for k, g in groups.items() if k[4] == fault}
-        sections += [f"## Fault: {fault}", comparison_table(rows, _methods_present(cells, RQ2_METHODS + RQ3_METHODS[2:]),
-                                                            paper=False)]
+        under_fault = [c for c in cells if c["status"] == "done" and fault_label(c) == fault]
+        sections += [f"## Fault: {fault}",
+                     comparison_table(rows, _methods_present(under_fault, RQ2_METHODS + RQ3_METHODS[2:]), paper=False)]
     if failed:
         sections += ["## Failed cells", "\n".join(f"- `{c['cell_id']}`: {c['reason']}" for c in failed) + "\n"]
     repairers = [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]

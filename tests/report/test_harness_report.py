@@ -45,7 +45,7 @@ def folder(tmp_path):
     cells.mkdir()
     specs = [cell("mujoco", "peg_in_hole", "standard", 0, {"none": 14, "safeexp": 12, "mortar": 18, "sham": 15}),
              cell("mujoco", "peg_in_hole", "standard", 1, {"none": 16, "safeexp": 12, "mortar": 18}),
-             {**cell("pybullet", "peg_in_hole", "standard", 0, {"none": 10, "safeexp": 10, "mortar": 11, "sham": 9}),
+             {**cell("pybullet", "peg_in_hole", "standard", 0, {"none": 10, "safeexp": 10, "mortar": 11, "sham": 9, "nm3": 10}),
               "code_digest": "abcdefabcdef0000",
               "extensions": [{"methods": ["sham"], "code_digest": "feedfacecafe0000", "seconds": 1.0}]},
              cell("mujoco", "peg_in_hole", "standard", 0, {"none": 5, "safeexp": 6, "mortar": 9}, fault="delay")]
@@ -81,13 +81,16 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     rows = [line.strip("| ").split(" | ") for line in variants.splitlines() if line.startswith("| mujoco")]
     assert len(rows) == 1 and rows[0][4:7] == ["none", "quick", "20"]
     assert rows[0][7].startswith("0.70 [") and rows[0][8].startswith("**0.90 [") and rows[0][9].startswith("0.75 [")
+    # a fault's table shows the methods its own cells carry (NM(3) ran only without a fault)
+    delay = report.split("## Fault: delay")[1].split("\n## ")[0]
+    assert "| MORTAR |" in delay and "NM(3)" not in delay and "NM(3)" in report.split("## RQ3")[1]
     # a method added to a finished cell later is listed under the code that made it
     assert "`abcdefabcdef` (1 cells: pybullet peg_in_hole)" in report
     assert "`feedfacecafe` (1 cells: pybullet peg_in_hole (sham))" in report
     assert "noise search: boom" in report and "CPU X, 2 cores" in report
     with open(folder / "out" / "cells.csv") as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == 4 * 3 + 2 + 1 and {r["method"] for r in rows} == {"none", "safeexp", "mortar", "sham", ""}
+    assert len(rows) == 4 * 3 + 3 + 1 and {r["method"] for r in rows} == {"none", "safeexp", "mortar", "sham", "nm3", ""}
     for name in ("success.png", "repair_time.png"):
         assert (folder / "out" / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
