@@ -32,17 +32,16 @@ def run_configs(configs: list, out: Path, jobs: int, fresh: bool, progress: bool
                 cache_dir: str | Path = ".cache/harness") -> list[dict]:
     """Run what is not finished yet, one cell after another (each cell uses the pool)."""
     from mortar_bench.harness import Cache, run_cell
-    from mortar_bench.harness.results import finished, read_cell, stored, write_cell
+    from mortar_bench.harness.results import covers, read_cell, stored, write_cell
 
     cache = Cache(cache_dir, fresh=fresh)
     cells = []
     for config in configs:
-        done = None if fresh else finished(out, config)
-        if done is None:
+        done = None if fresh else stored(out, config)
+        if not covers(done, config):
             if progress:
                 print(f"cell {config.cell_id}", file=sys.stderr)
-            earlier = None if fresh else stored(out, config)
-            done = read_cell(write_cell(out, run_cell(config, cache, jobs, progress, earlier)))
+            done = read_cell(write_cell(out, run_cell(config, cache, jobs, progress, done)))
         cells.append(done)
     return cells
 

@@ -41,10 +41,15 @@ def stored(folder: str | Path, config: CellConfig) -> dict[str, Any] | None:
     return data if data["status"] == "done" else None
 
 
+def covers(data: dict[str, Any] | None, config: CellConfig) -> bool:
+    """Whether a stored result (from :func:`stored`) has every method ``config`` asks for."""
+    return data is not None and set(config.methods) <= set(data["methods"])
+
+
 def finished(folder: str | Path, config: CellConfig) -> dict[str, Any] | None:
     """The stored result of ``config`` if it is done and covers all its methods."""
     data = stored(folder, config)
-    return data if data is not None and set(config.methods) <= set(data["methods"]) else None
+    return data if covers(data, config) else None
 
 
 def read_cells(folder: str | Path) -> list[dict[str, Any]]:

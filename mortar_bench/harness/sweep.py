@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from mortar_bench.harness.cache import DEFAULT_DIR, Cache
 from mortar_bench.harness.cell import CellConfig, CellResult, prepare, run_cell
-from mortar_bench.harness.results import finished, stored, write_cell
+from mortar_bench.harness.results import covers, stored, write_cell
 
 EXECUTORS = ("local", "ray")
 
@@ -173,12 +173,14 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
     out, summary, start = Path(out), SweepSummary(), time.perf_counter()
     for config in configs:
         config.validate()
-    todo = []
+    todo, earlier = [], []  # the cells to run, and each one's stored result (its methods are kept)
     for config in configs:
-        if not fresh and finished(out, config) is not None:
+        data = None if fresh else stored(out, config)
+        if covers(data, config):
             summary.skipped.append(config.cell_id)
         else:
             todo.append(config)
+            earlier.append(data)
     if not todo:
         summary.seconds = time.perf_counter() - start
         return summary
@@ -191,8 +193,7 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
             wave = pool.map_unordered(prepare_task, args)
             for _ in tqdm(wave, total=len(args), desc=f"sweep: {stage}", unit="job", disable=not progress, leave=False):
                 pass
-        args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir), None if fresh else stored(out, c))
-                for c in todo]
+        args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir), e) for c, e in zip(todo, earlier)]
         bar = tqdm(total=len(todo), desc="sweep: cells", unit="cell", disable=not progress)
         for i, result, err in pool.map_unordered(cell_task, args):
             config = todo[i]
