@@ -26,6 +26,12 @@ STOP_EVAL_SEED = 10_000  # their first seed, apart from the zoo's evaluation see
 STOP_CONFIDENCE = 0.95
 STOP_RULE = (f"{STOP_EVAL_EPISODES} deterministic episodes from seed {STOP_EVAL_SEED}; stop when the one-sided "
              f"{STOP_CONFIDENCE:.0%} Clopper–Pearson lower bound of their standard-spec success reaches confirm_success")
+#: rl-zoo's EvalCallback(best_model_save_path), for tasks whose training success swings instead of
+#: settling (``keep_best`` in the hyper-parameter table): the same validation episodes at every
+#: checkpoint, never the zoo's evaluation seeds, so the zoo's figure for the chosen one is unbiased
+SELECTION_RULE = (f"the checkpoint with the highest standard-spec success on {STOP_EVAL_EPISODES} deterministic "
+                  f"episodes from seed {STOP_EVAL_SEED}, evaluated every {{every:,}} steps and at the end; "
+                  "the latest among ties")
 
 
 def stop_confirmed(successes: int, episodes: int, target: float) -> bool:
@@ -88,19 +94,43 @@ class Run:
     def state(self) -> dict[str, Any] | None:
         return json.loads(self.state_file.read_text()) if self.state_file.exists() else None
 
-    def save(self, model, venv, elapsed: float, name: str = "checkpoint", stopped_early: bool = False,
-             resumed_at: Sequence[int] = ()) -> Path:
+    def _write_policy(self, model, venv, name: str) -> dict[str, Any]:
+        """The model and its normaliser under ``name``, with the checksums a later load verifies."""
         zip_path = self.folder / f"{name}.zip"
         tmp = self.folder / f".{name}.tmp.zip"
         model.save(tmp)
         tmp.replace(zip_path)
         save_normalizer(venv, self.folder / f"{name}_normalizer.npz")
-        state = {"timesteps": int(model.num_timesteps), "wall_seconds": elapsed, "zip": zip_path.name,
-                 "sha256": sha256(zip_path), "normalizer": f"{name}_normalizer.npz",
-                 "normalizer_sha256": sha256(self.folder / f"{name}_normalizer.npz"), "stopped_early": stopped_early,
+        return {"timesteps": int(model.num_timesteps), "zip": zip_path.name, "sha256": sha256(zip_path),
+                "normalizer": f"{name}_normalizer.npz",
+                "normalizer_sha256": sha256(self.folder / f"{name}_normalizer.npz")}
+
+    def save(self, model, venv, elapsed: float, name: str = "checkpoint", stopped_early: bool = False,
+             resumed_at: Sequence[int] = ()) -> Path:
+        state = {**self._write_policy(model, venv, name), "wall_seconds": elapsed, "stopped_early": stopped_early,
                  "resumed_at": list(resumed_at)}
         write_atomic(self.state_file, json.dumps(state, indent=1))
-        return zip_path
+        return self.folder / state["zip"]
+
+    @property
+    def best_file(self) -> Path:
+        return self.folder / "best.json"
+
+    def best(self) -> dict[str, Any] | None:
+        """The checkpoint with the highest validation success so far (``keep_best`` runs)."""
+        return json.loads(self.best_file.read_text()) if self.best_file.exists() else None
+
+    def save_best(self, model, venv, validation_success: float) -> None:
+        record = {**self._write_policy(model, venv, "best"), "validation_success": validation_success}
+        write_atomic(self.best_file, json.dumps(record, indent=1))
+
+    def verified_best(self) -> tuple[Path, Path, dict[str, Any]]:
+        best = self.best()
+        zip_path, norm = self.folder / best["zip"], self.folder / best["normalizer"]
+        if sha256(zip_path) != best["sha256"] or sha256(norm) != best["normalizer_sha256"]:
+            raise RuntimeError(f"best checkpoint in {self.folder} does not match its recorded sha256; "
+                               "delete the folder to restart")
+        return zip_path, norm, best
 
     def log_progress(self, record: dict[str, Any]) -> None:
         """One line per checkpoint: the learning curve that explains a manifest row."""
@@ -153,6 +183,16 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
         model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **hp["model"])
     start = time.perf_counter()
     stop_at, confirm_at = hp.get("stop_at_success"), hp["confirm_success"]
+    keep_best = bool(hp["keep_best"])
+    if not previous:  # a fresh run inherits neither another run's learning curve nor its best
+        (run.folder / "progress.jsonl").unlink(missing_ok=True)
+        run.best_file.unlink(missing_ok=True)
+    best_so_far = {"success": (run.best() or {}).get("validation_success", -1.0)}
+
+    def consider_best(success: float) -> None:
+        if success >= best_so_far["success"]:
+            run.save_best(model, venv, success)
+            best_so_far["success"] = success
 
     def training_success() -> float | None:
         """Success (the env's default, standard spec) of the last training episodes, stochastic actions."""
@@ -197,13 +237,15 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
             # with deterministic actions: easy tasks need far fewer steps than the budget, and
             # the wall time goes to the hard ones.
             candidate = stop_at is not None and success is not None and success >= stop_at
-            confirmed = deterministic_success() if candidate else None
+            confirmed = deterministic_success() if candidate or keep_best else None
+            if keep_best:
+                consider_best(confirmed)
             returns = [e["r"] for e in self.model.ep_info_buffer]
             run.log_progress({"timesteps": int(self.model.num_timesteps), "wall_seconds": round(elapsed, 1),
                               "train_success": success, "deterministic_success": confirmed,
                               "episode_return": float(np.mean(returns)) if returns else None})
-            return not (confirmed is not None and stop_confirmed(round(confirmed * STOP_EVAL_EPISODES),
-                                                                 STOP_EVAL_EPISODES, confirm_at))
+            return not (candidate and stop_confirmed(round(confirmed * STOP_EVAL_EPISODES),
+                                                     STOP_EVAL_EPISODES, confirm_at))
 
         def _on_training_end(self) -> None:
             self.bar.close()
@@ -211,12 +253,21 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
     remaining = 0 if previous and previous.get("stopped_early") else total - model.num_timesteps
     if remaining > 0:
         model.learn(total_timesteps=remaining, callback=Progress(), reset_num_timesteps=previous is None)
+    if keep_best:
+        # A checkpoint inside the last rollout saw the weights before its update: validate the last ones.
+        consider_best(deterministic_success())
     if eval_env is not None:
         eval_env.close()
     wall = elapsed_before + time.perf_counter() - start
     stopped_early = model.num_timesteps < total
-    final = run.save(model, venv, wall, name="final", stopped_early=stopped_early, resumed_at=resumed_at)
+    policy = run.save(model, venv, wall, name="final", stopped_early=stopped_early, resumed_at=resumed_at)
     venv.close()
-    return {"run_dir": str(run.folder), "policy": str(final), "timesteps": int(model.num_timesteps),
-            "wall_seconds": wall, "stopped_early": stopped_early, "resumed_at": resumed_at, "hyperparameters": hp,
-            "seed": seed, "n_envs": n_envs, "stop_rule": STOP_RULE if stop_at is not None else None}
+    result = {"run_dir": str(run.folder), "policy": str(policy), "timesteps": int(model.num_timesteps),
+              "wall_seconds": wall, "stopped_early": stopped_early, "resumed_at": resumed_at, "hyperparameters": hp,
+              "seed": seed, "n_envs": n_envs, "stop_rule": STOP_RULE if stop_at is not None else None}
+    if keep_best:
+        best_zip, _, best = run.verified_best()
+        result.update(policy=str(best_zip), timesteps=best["timesteps"], checkpoint_selection={
+            "rule": SELECTION_RULE.format(every=CHECKPOINT_EVERY), "validation_success": best["validation_success"],
+            "trained_timesteps": int(model.num_timesteps)})
+    return result

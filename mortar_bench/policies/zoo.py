@@ -166,6 +166,7 @@ def add_to_zoo(run: dict[str, Any], backend: str, task: str, algo: str, evaluati
         "hyperparameters": hp["file"], "hyperparameters_version": hp["version"],
         "file": f"{name}.zip", "sha256": sha256(ZOO / f"{name}.zip"),
         "normalizer": f"{name}_normalizer.npz", "normalizer_sha256": sha256(ZOO / f"{name}_normalizer.npz"),
+        **({"checkpoint_selection": run["checkpoint_selection"]} if run.get("checkpoint_selection") else {}),
         **evaluation, "note": note,
     }
     rows = [r for r in manifest() if zoo_name(r["backend"], r["task"], r["algo"]) != name] + [row]
@@ -211,6 +212,8 @@ def zoo_table(rows: list[dict[str, Any]], markdown: bool = False) -> str:
         lines = ["| backend | task | algo | steps | wall time | standard | strict | note |", "|---|---|---|---|---|---|---|---|"]
         for r in rows:
             steps = f"{r['timesteps']:,}" + (" (early stop)" if r.get("stopped_early") else "")
+            if r.get("checkpoint_selection"):
+                steps += f" (best validated checkpoint of {r['checkpoint_selection']['trained_timesteps']:,})"
             if r.get("resumed_at"):
                 steps += " (resumed at " + ", ".join(f"{t:,}" for t in r["resumed_at"]) + ")"
             lines.append(f"| {r['backend']} | {r['task']} | {r['algo']} | {steps} | {r['wall_seconds'] / 60:.1f} min | "

@@ -121,3 +121,41 @@ def test_reevaluation_rewrites_the_evaluation_and_note_only(tiny_run, temp_zoo, 
     assert row["success_standard"] == 0.9 and row["eval_robustness"] == {"standard": [0.1]}
     assert row["note"] == "re-evaluated after a change"
     assert {k: row[k] for k in ("sha256", "timesteps", "file")} == {k: first[k] for k in ("sha256", "timesteps", "file")}
+
+
+def _keep_best_training(tmp_path, monkeypatch, successes, steps, resume=False):
+    """A tiny keep_best run whose validation successes are scripted, one per evaluation."""
+    from mortar_bench import rollout
+    from mortar_bench.policies import train as train_module
+
+    hp = train_module.hyperparameters("ppo", "point_reach")
+    hp = {**hp, "keep_best": True, "stop_at_success": None,
+          "model": {**hp["model"], "n_steps": 512, "batch_size": 64, "n_epochs": 1}}
+    monkeypatch.setattr(train_module, "hyperparameters", lambda algo, task: hp)
+    monkeypatch.setattr(train_module, "CHECKPOINT_EVERY", 512)
+    script = iter(successes)
+    monkeypatch.setattr(rollout, "run_episodes", lambda *args, **kwargs: [])
+    monkeypatch.setattr(rollout, "summarise", lambda episodes: {"standard": {"success_rate": next(script)}})
+    return train("mujoco", "point_reach", "ppo", steps=steps, n_envs=1, run_dir=tmp_path / "run", resume=resume)
+
+
+def test_keep_best_ships_the_best_validated_checkpoint(tmp_path, monkeypatch, temp_zoo):
+    """Checkpoints at 512, 1024, 1536 and 2048 steps and the last weights score 0.5, 1.0, 0.2,
+    1.0 and 0.1: the later of the two tied at 1.0 (2048) is shipped, not the last weights."""
+    run = _keep_best_training(tmp_path, monkeypatch, [0.5, 1.0, 0.2, 1.0, 0.1], steps=2048)
+    assert run["timesteps"] == 2048 and run["policy"].endswith("best.zip")
+    assert run["checkpoint_selection"]["validation_success"] == 1.0
+    assert run["checkpoint_selection"]["trained_timesteps"] == 2048
+    best, final = (algorithm_class("ppo").load(tmp_path / "run" / name, device="cpu") for name in ("best.zip", "final.zip"))
+    assert not all(torch.equal(a, b) for a, b in zip(best.policy.state_dict().values(), final.policy.state_dict().values()))
+    row = add_to_zoo(run, "mujoco", "point_reach", "ppo", {"success_standard": 1.0, "success_strict": None}, "n")
+    assert row["checkpoint_selection"] == run["checkpoint_selection"]
+    assert "(best validated checkpoint of 2,048)" in zoo.zoo_table([row], markdown=True)
+
+
+def test_keep_best_remembers_the_best_across_a_resume(tmp_path, monkeypatch):
+    """The first run's best (1.0 at 512 steps) outranks everything the resumed run validates."""
+    first = _keep_best_training(tmp_path, monkeypatch, [1.0, 0.5], steps=512)
+    assert first["timesteps"] == 512
+    again = _keep_best_training(tmp_path, monkeypatch, [0.5, 0.9, 0.9], steps=1536, resume=True)
+    assert again["timesteps"] == 512 and again["checkpoint_selection"]["trained_timesteps"] == 1536
