@@ -15,7 +15,8 @@ from typing import Any, Callable
 import numpy as np
 
 from mortar_bench.mortar.predictor import FastPredictor
-from mortar_bench.mortar.repair import ALPHA, MortarRepairer, Repairer, ShamRepairer, finite_input
+from mortar_bench.mortar.repair import (ALPHA, CarriedMortarRepairer, MortarRepairer, Repairer, ShamRepairer,
+                                        carry_decay, finite_input)
 from mortar_bench.tasks import UnknownNameError
 
 ENTRY_POINT_GROUP = "mortar_bench.repairers"
@@ -65,6 +66,11 @@ def _optimiser(method: str, iterations: int) -> Factory:
     return build
 
 
+def _carried(artefacts: Artefacts) -> Repairer:
+    predictor = artefacts.need("predictor", "mortar-carry")
+    return CarriedMortarRepairer(predictor, carry_decay(predictor.meta["task"]), alpha=artefacts.alpha)
+
+
 def _safeexp(artefacts: Artefacts) -> Repairer:
     return artefacts.need("safety_layer", "safeexp")
 
@@ -99,6 +105,8 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("nm100", _optimiser("Nelder-Mead", 100), "MORTAR's repair problem, Nelder-Mead, 100 iterations"),
     RepairerEntry("co3", _optimiser("COBYLA", 3), "MORTAR's repair problem, COBYLA, 3 evaluations"),
     RepairerEntry("co100", _optimiser("COBYLA", 100), "MORTAR's repair problem, COBYLA, 100 evaluations"),
+    RepairerEntry("mortar-carry", _carried, "MORTAR whose patch carries over to the next actions, decaying like "
+                  "the collection noise M was fitted on (ρ = exp(−dt/0.25 s))"),
     RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham"), alpha=artefacts.alpha),
                   "control: MORTAR's monitor and step budget with random step signs instead of ∇ₐM's",
                   needs=("predictor",)),

@@ -162,6 +162,48 @@ class ShamRepairer(MortarRepairer):
         return self._coins.choice((-1.0, 1.0), size=len(self.a_min))
 
 
+class CarriedMortarRepairer(MortarRepairer):
+    """MORTAR whose patch outlives its step, decaying by ρ = exp(−dt/τ) per control period.
+
+    M(s, a) is fitted on trajectories whose noise is AR(1) with correlation time τ, so its
+    label for (s, a) is the outcome of the deviation a − π(s) *persisting* as that noise does:
+    in expectation ρʲ of it j steps later. The paper's repair changes one action and then hands
+    back π's next action unpatched, which is not what M promised; at 60 Hz one action moves the
+    TCP by at most 8 mm, so a one-step patch can barely change an outcome (docs/mortar.md). This
+    repairer executes what M scored: each later action is π's plus the decayed patch, monitored
+    like any other (a flagged one is repaired from there and its patch replaces the carried one).
+    ``reset`` starts an episode without a patch."""
+
+    def __init__(self, predictor: FastPredictor, decay: float, **settings: Any) -> None:
+        super().__init__(predictor, **settings)
+        if not 0.0 <= decay < 1.0:
+            raise ValueError(f"a patch's decay per step must lie in [0, 1), got {decay}")
+        self.decay = decay
+        self._patch: np.ndarray | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        self._patch = None
+
+    def repair(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        start = time.perf_counter()
+        policy_action = finite_input("action", action)
+        carried = policy_action if self._patch is None else np.minimum(np.maximum(
+            policy_action + self._patch, self.a_min), self.a_max)
+        out, info = super().repair(obs, carried)
+        patch = (out - policy_action) * self.decay
+        # a patch below float noise is none: the policy's own actions pass bit for bit again
+        self._patch = patch if np.abs(patch).max() > 1e-9 else None
+        return out, {**info, "carried": carried is not policy_action, "seconds": time.perf_counter() - start}
+
+
+def carry_decay(task_name: str) -> float:
+    """ρ for a predictor's task: the collection noise's per-step autocorrelation."""
+    from mortar_bench.mortar.collect import NOISE_CORRELATION
+    from mortar_bench.tasks import get_task
+
+    return float(np.exp(-get_task(task_name).dt / NOISE_CORRELATION))
+
+
 class TorchMortarRepairer:
     """The straightforward implementation with torch autograd: the reference the fast
     path is checked against and the baseline of the speed benchmark."""
@@ -224,6 +266,7 @@ class RepairedPolicy:
 
     def reset(self, seed: int) -> None:
         reset_policy(self.policy, seed)
+        reset_policy(self.repairer, seed)  # a repairer with episode state (a carried patch) starts afresh
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         action, self.last_info = self.repairer.repair(obs, self.policy(obs))
@@ -250,6 +293,9 @@ class RepairWrapper(gym.Wrapper):
 
     def reset(self, **kwargs):
         self._obs, info = self.env.reset(**kwargs)
+        reset = getattr(self.repairer, "reset", None)
+        if callable(reset):
+            reset(kwargs.get("seed"))
         return self._obs, info
 
     def step(self, action):

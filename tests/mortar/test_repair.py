@@ -144,3 +144,41 @@ def test_the_sham_flags_the_same_steps_with_the_same_budget_and_random_signs(tra
         disagree += bool(np.any(np.sign(s - act) != np.sign(m - act)))
         np.testing.assert_array_equal(sham.repair(obs, act)[0], s)
     assert disagree > 0
+
+
+def test_a_carried_patch_decays_over_the_next_actions_and_reset_drops_it(trained):
+    """After a repair, the next action is π's plus ρ times the executed patch; a repairer that
+    carries nothing (ρ = 0) is MORTAR step for step; reset starts the next episode clean."""
+    from mortar_bench.mortar.repair import CarriedMortarRepairer
+
+    mortar = MortarRepairer(trained.fast(), compiled=False)
+    obs, act = random_pairs(200, seed=7)
+    flagged = next(i for i in range(len(obs)) if mortar.repair(obs[i], act[i])[1]["repaired"])
+    carry = CarriedMortarRepairer(trained.fast(), decay=0.5, compiled=False)
+    first, info = carry.repair(obs[flagged], act[flagged])
+    assert info["repaired"] and not info["carried"]
+    np.testing.assert_array_equal(first, mortar.repair(obs[flagged], act[flagged])[0])
+    safe = next(i for i in range(len(obs))
+                if not mortar.repair(obs[i], np.clip(act[i] + 0.5 * (first - act[flagged]), mortar.a_min, mortar.a_max))[1]["repaired"])
+    expected = np.clip(act[safe] + 0.5 * (first - act[flagged]), carry.a_min, carry.a_max)
+    second, info = carry.repair(obs[safe], act[safe])
+    assert info["carried"] and not info["repaired"]
+    np.testing.assert_array_equal(second, expected)
+    carry.reset(0)
+    np.testing.assert_array_equal(carry.repair(obs[safe], act[safe])[0], mortar.repair(obs[safe], act[safe])[0])
+
+    memoryless = CarriedMortarRepairer(trained.fast(), decay=0.0, compiled=False)
+    for o, a in zip(obs, act):
+        np.testing.assert_array_equal(memoryless.repair(o, a)[0], mortar.repair(o, a)[0])
+
+
+def test_the_wrapper_and_the_repaired_policy_reset_a_carried_patch(trained):
+    from mortar_bench.mortar.repair import CarriedMortarRepairer
+
+    carry = CarriedMortarRepairer(trained.fast(), decay=0.9)
+    carry._patch = np.ones(3)
+    RepairedPolicy(lambda obs: np.zeros(3), carry).reset(0)
+    assert carry._patch is None
+    carry._patch = np.ones(3)
+    RepairWrapper(FiveByThree(), carry).reset(seed=0)
+    assert carry._patch is None

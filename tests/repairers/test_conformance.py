@@ -17,7 +17,7 @@ from tests.mortar.synthetic import synthetic_dataset
 TASK = TASKS["point_reach"]  # the safety layer needs a task; the synthetic predictor takes its sizes
 OBS_DIM = TASK.obs_dim
 NAMES = list(repairer_entries())
-MONITORED = {"mortar", "mortar+", "nm3", "nm100", "co3", "co100"}
+MONITORED = {"mortar", "mortar+", "mortar-carry", "nm3", "nm100", "co3", "co100"}
 OPTIMISERS = {"nm3", "nm100", "co3", "co100"}
 INFO_KEYS = {"repaired", "psi_before", "psi_after", "model_evals", "seconds"}
 
@@ -35,8 +35,19 @@ def random_safety_layer(seed=0):
 
 @pytest.fixture(scope="module")
 def artefacts():
-    return Artefacts(predictor=fit(synthetic_dataset(obs_dim=OBS_DIM), seed=0, max_epochs=40).fast(),
-                     safety_layer=random_safety_layer(), bim_settings={"epsilon": 0.3, "iterations": 10})
+    predictor = fit(synthetic_dataset(obs_dim=OBS_DIM), seed=0, max_epochs=40).fast()
+    predictor.meta["task"] = TASK.name  # it stands in for a point_reach predictor (mortar-carry reads the task's dt)
+    return Artefacts(predictor=predictor, safety_layer=random_safety_layer(),
+                     bim_settings={"epsilon": 0.3, "iterations": 10})
+
+
+def fresh(repairer):
+    """A repairer at the start of an episode: one with episode state (``reset``) is a function
+    of (s, a) only from there, so the contract is checked on its first step."""
+    reset = getattr(repairer, "reset", None)
+    if callable(reset):
+        reset(0)
+    return repairer
 
 
 def pairs(n, seed=1):
@@ -53,7 +64,7 @@ def test_interface_bounds_and_determinism(name, artefacts):
     low, high = ((artefacts.safety_layer.low, artefacts.safety_layer.high) if name == "safeexp" else
                  (np.asarray(artefacts.predictor.meta[k]) for k in ("a_min", "a_max")))
     for o, a in zip(*pairs(60)):
-        out, info = repairer.repair(o, a)
+        out, info = fresh(repairer).repair(o, a)
         assert INFO_KEYS <= set(info) and info["seconds"] >= 0
         assert out.shape == (3,) and np.all(np.isfinite(out))
         if info["repaired"]:
@@ -61,7 +72,7 @@ def test_interface_bounds_and_determinism(name, artefacts):
             assert info["model_evals"] >= (2 if name in MONITORED else 1)
         else:
             np.testing.assert_array_equal(out, a)
-        again, again_info = repairer.repair(o, a)
+        again, again_info = fresh(repairer).repair(o, a)
         np.testing.assert_array_equal(again, out)
         assert again_info["model_evals"] == info["model_evals"]
 
@@ -126,8 +137,8 @@ def test_the_patch_scale_reaches_every_predictor_based_repairer(name, artefacts)
     centre = (low + high) / 2
     compared = 0
     for o in pairs(40)[0]:
-        out_full, info = full.repair(o, centre)
-        out_half, _ = half.repair(o, centre)
+        out_full, info = fresh(full).repair(o, centre)
+        out_half, _ = fresh(half).repair(o, centre)
         inside = (out_full > low + 1e-9) & (out_full < high - 1e-9)  # the box clips what leaves it
         if info["repaired"]:
             np.testing.assert_allclose((out_half - centre)[inside], 0.5 * (out_full - centre)[inside], atol=1e-9)
