@@ -66,6 +66,14 @@ def _optimiser(method: str, iterations: int) -> Factory:
     return build
 
 
+def _tuned_mortar(artefacts: Artefacts) -> Repairer:
+    """mortar+: the BIM settings chosen on validation seeds; zero iterations is the choice not to repair."""
+    predictor, settings = artefacts.need("predictor", "mortar+"), artefacts.need("bim_settings", "mortar+")
+    if settings["iterations"] == 0:
+        return NoRepair()
+    return MortarRepairer(predictor, alpha=artefacts.alpha, **settings)
+
+
 def _carried(artefacts: Artefacts) -> Repairer:
     predictor = artefacts.need("predictor", "mortar-carry")
     return CarriedMortarRepairer(predictor, carry_decay(predictor.meta["task"]), alpha=artefacts.alpha)
@@ -95,10 +103,9 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("none", lambda artefacts: NoRepair(), "the original policy's action, unchanged", needs=()),
     RepairerEntry("mortar", lambda artefacts: MortarRepairer(artefacts.need("predictor", "mortar"), alpha=artefacts.alpha),
                   "MORTAR: targeted BIM on the action, 3 steps of ε = 0.1 (paper §3.3)"),
-    RepairerEntry("mortar+", lambda artefacts: MortarRepairer(artefacts.need("predictor", "mortar+"), alpha=artefacts.alpha,
-                                                              **artefacts.need("bim_settings", "mortar+")),
-                  "MORTAR with its step size ε and iteration count chosen per cell on validation seeds",
-                  needs=("predictor", "bim_settings")),
+    RepairerEntry("mortar+", _tuned_mortar,
+                  "MORTAR with its step size ε and iteration count, or no repair at all, chosen per cell on "
+                  "validation seeds", needs=("predictor", "bim_settings")),
     RepairerEntry("safeexp", _safeexp, "SafeExp safety layer (Dalal et al. 2018): linearised per-step constraint",
                   needs=("safety_layer",)),
     RepairerEntry("nm3", _optimiser("Nelder-Mead", 3), "MORTAR's repair problem, Nelder-Mead, 3 iterations"),

@@ -23,7 +23,7 @@ from mortar_bench.harness.profiles import Profile, get_profile
 from mortar_bench.harness.stats import mcnemar, wilson
 from mortar_bench.mortar.repair import PSI_THRES
 from mortar_bench.parallel import map_chunks
-from mortar_bench.repairers import artefacts_needed
+from mortar_bench.repairers import artefacts_needed, repairer_entries
 
 #: seeds: a pipeline seed's dataset, then evaluation, apart from each other and from the
 #: noise search's pilot seeds (1,000,000 + i); seed s uses [s·10⁷, s·10⁷ + 10⁶)
@@ -32,8 +32,11 @@ EVAL_SEED_OFFSET = 2_000_000
 VALIDATION_SEED_OFFSET = 3_000_000  # where methods tuned per cell choose their settings
 #: mortar+'s candidates, the paper's first (it wins ties): larger steps and more of them
 #: move M further than the paper's 3 × 0.1, which moves it by a few % of its spread
+#: mortar+'s choices, the paper's first (it wins ties); the last is not repairing at all, so a
+#: cell whose validation seeds say that repair hurts gets the original policy's actions
 BIM_CANDIDATES = ({"epsilon": 0.1, "iterations": 3}, {"epsilon": 0.1, "iterations": 10},
-                  {"epsilon": 0.3, "iterations": 3}, {"epsilon": 0.3, "iterations": 10})
+                  {"epsilon": 0.3, "iterations": 3}, {"epsilon": 0.3, "iterations": 10},
+                  {"epsilon": 0.0, "iterations": 0})
 CHUNK = 10  # episodes per worker task
 NOISE_BAND = (0.4, 0.8)  # noisy success the dataset aims at (paper Table 3)
 #: quantiles of the per-step times kept in a result, for distribution plots
@@ -65,7 +68,6 @@ class CellConfig:
         """Fail on any bad name before a worker starts."""
         from mortar_bench.backends import get_backend
         from mortar_bench.policies.base import check_policy_kind
-        from mortar_bench.repairers import repairer_entries
         from mortar_bench.tasks import UnknownNameError, get_task
 
         task = get_task(self.task)
@@ -297,6 +299,8 @@ class CellResult:
     #: the earlier result this one adds methods to (see :func:`reusable_methods`): its
     #: provenance stays the cell's, and each addition is listed under "extensions"
     extends: dict[str, Any] | None = None
+    #: the methods this run evaluated besides ``none`` (an extension's additions, and any it re-ran)
+    evaluated: tuple[str, ...] = ()
 
     def to_json(self) -> dict[str, Any]:
         from mortar_bench.mortar.collect import code_version
@@ -304,8 +308,8 @@ class CellResult:
         made = {"code_version": code_version(), "code_digest": code_digest(), "machine": machine()}
         extensions = []
         if self.extends is not None:
-            added = [m for m in self.config.methods if m not in self.extends["methods"]]
-            extensions = [*self.extends.get("extensions", []), {"methods": added, **made, "seconds": self.seconds}]
+            extensions = [*self.extends.get("extensions", []),
+                          {"methods": list(self.evaluated), **made, "seconds": self.seconds}]
             made = {k: self.extends[k] for k in made}
         return {"format": "mortar-bench cell", "format_version": 1, "cell_id": self.config.cell_id,
                 "config": {**asdict(self.config), "methods": list(self.config.methods)},
@@ -412,12 +416,16 @@ def prepare(config: CellConfig, cache: Cache, stage: str, jobs: int = 1, progres
         pass
 
 
-def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipeline: dict[str, Any]) -> dict[str, Any]:
+def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipeline: dict[str, Any],
+                     requested: tuple[str, ...] = ()) -> dict[str, Any]:
     """The method results of ``earlier`` (a stored result of the same cell) that a new run
     would reproduce: only if its original episodes replay bit for bit and every model both
     runs have is the same one (equal test metrics and repair bounds); otherwise none, and
     the cell is evaluated anew. Adding a method to a finished cell thus costs that method's
-    episodes alone, and a changed pipeline can never be mixed into an old result."""
+    episodes alone, and a changed pipeline can never be mixed into an old result. Settings
+    tuned on validation seeds that now come out otherwise (a new candidate set, say) make the
+    methods that use them stale: those of ``requested`` are left out, to be run again; if a
+    stale one is not requested, nothing is kept."""
     if not earlier or earlier.get("status") != "done":
         return {}
     old = earlier["methods"]["none"]["robustness_all_specs"]
@@ -429,7 +437,14 @@ def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipel
         if model in pipeline and model in earlier["pipeline"]:
             if any(pipeline[model][k] != earlier["pipeline"][model][k] for k in keys):
                 return {}
-    return {m: r for m, r in earlier["methods"].items() if m != "none"}
+    stale: set[str] = set()
+    new_bim, old_bim = pipeline.get("bim_settings"), earlier["pipeline"].get("bim_settings")
+    if new_bim and old_bim and new_bim["chosen"] != old_bim["chosen"]:
+        entries = repairer_entries()
+        stale = {m for m in earlier["methods"] if m in entries and "bim_settings" in entries[m].needs}
+        if not stale <= set(requested):
+            return {}
+    return {m: r for m, r in earlier["methods"].items() if m != "none" and m not in stale}
 
 
 def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress: bool, start: float,
@@ -466,7 +481,7 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     if layer is not None:
         pipeline["safety_layer"] = {"file": layer_path.name, **{k: layer.meta[k] for k in (
             "constraints", "test_r2_next_constraint", "test_r2_constraint_change")}}
-    kept = reusable_methods(earlier, original, pipeline)
+    kept = reusable_methods(earlier, original, pipeline, config.methods)
     others = [m for m in config.methods if m != "none" and m not in kept]
     desc = _desc(config)
     rows = _evaluate(job, [(m, s) for m in others for s in seeds], jobs, progress, f"{desc} {'/'.join(others)}")
@@ -482,7 +497,7 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     else:
         methods = {m: methods[m] for m in config.methods}
     return CellResult(config, "done", None, methods, pipeline, time.perf_counter() - start, fault,
-                      earlier if kept else None)
+                      earlier if kept else None, tuple(others))
 
 
 _TIMES = ("policy_seconds", "repair_seconds", "step_seconds")

@@ -125,6 +125,29 @@ def test_mortar_plus_chooses_its_settings_on_validation_seeds_only(cache_dir):
     assert len(result.methods["mortar+"]["robustness"]) == TINY.episodes
 
 
+def test_mortar_plus_is_run_again_when_its_tuned_settings_change(cache_dir, monkeypatch):
+    """A stored mortar+ made with other chosen settings (an older candidate set, say) is stale:
+    extending the cell runs mortar+ again and keeps the rest."""
+    config = CellConfig("mujoco", "point_reach", "scripted", "strict", methods=("none", "mortar", "mortar+"),
+                        profile="smoke")
+    stored = json.loads(json.dumps(run_cell(config, Cache(cache_dir)).to_json()))
+    chosen = stored["pipeline"]["bim_settings"]["chosen"]
+    stored["pipeline"]["bim_settings"]["chosen"] = {"epsilon": chosen["epsilon"] + 1.0, "iterations": 7}
+    items = _evaluated(monkeypatch)
+    result = run_cell(config, Cache(cache_dir), earlier=stored)
+    assert {m for m, _ in items} == {"mortar+"}
+    assert result.methods["mortar"]["robustness_all_specs"] == stored["methods"]["mortar"]["robustness_all_specs"]
+    assert result.pipeline["bim_settings"]["chosen"] == chosen
+    assert [e["methods"] for e in result.to_json()["extensions"]] == [["mortar+"]]
+
+
+def test_mortar_plus_may_choose_not_to_repair():
+    from mortar_bench.repairers import Artefacts, NoRepair, make_repairer
+
+    off = make_repairer("mortar+", Artefacts(predictor=object(), bim_settings={"epsilon": 0.0, "iterations": 0}))
+    assert isinstance(off, NoRepair)
+
+
 def _evaluated(monkeypatch):
     """Record the (method, seed) items the cell evaluates."""
     from mortar_bench.harness import cell as cell_module
