@@ -103,37 +103,49 @@ def _significance(s: dict[str, Any]) -> str:
     return f"+{s['gained']} −{s['lost']} p={s['p_value']:.2g}{star}"
 
 
+def _rows(groups: dict[tuple, dict[str, Any]], methods: list[str]):
+    """(key, methods shown, pooled group) per table row. Each distinct set of ``methods`` that
+    a key's cells carry makes a row of the cells carrying at least that set, largest set first:
+    a method added to some seeds only (MORTAR+ on seed 0, say) gets a row of those seeds beside
+    the row of all seeds, and no row ever compares methods run on different episodes."""
+    for key in sorted(groups):
+        group = groups[key]
+        carried = {}
+        for c in sorted(group["cells"], key=lambda c: c["config"]["seed"]):
+            carried.setdefault(frozenset(m for m in methods if m in c["methods"]), c["config"]["seed"])
+        for shown in sorted(carried, key=lambda s: (-len(s), carried[s])):  # then by their first seed
+            cells = [c for c in group["cells"] if shown <= set(c["methods"])]
+            yield key, shown, group if len(cells) == len(group["cells"]) else pooled(cells)[key]
+
+
 def comparison_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str], paper: bool = True,
                      rows_with: Iterable[str] | None = None) -> str:
     """Rows backend × task × policy × spec (× fault); per method the success rate with its
     95 % Wilson interval, best per row in bold; then MORTAR against Ori on the same seeds
     (episodes gained + and lost −, exact McNemar p, * below 0.05).
 
-    A row pools only the seeds whose cells carry every method it shows, so that methods added
-    to some seeds of a row (RQ3's optimisers on one seed, say) are compared on the same
+    A row pools only the seeds whose cells carry every method it shows (:func:`_rows`), so that
+    methods added to some seeds (RQ3's optimisers on one seed, say) are compared on the same
     episodes as the others; ``rows_with`` keeps only the rows that show one of those methods."""
     methods = list(methods)
-    header = ["backend", "task", "policy", "spec", "fault", "profile", "episodes", *(LABELS.get(m, m) for m in methods)]
+    header = ["backend", "task", "policy", "spec", "fault", "profile", "seeds", "episodes",
+              *(LABELS.get(m, m) for m in methods)]
     paired = [m for m in methods if m != "none"]
     header += [f"{LABELS.get(m, m)} vs Ori" for m in paired]
     if paper:
         header.append("paper " + " / ".join(LABELS.get(m, m) for m in methods))
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for key in sorted(groups):
+    for key, shown, group in _rows(groups, methods):
         backend, task, policy, spec, fault, profile = key
-        group = groups[key]
-        shown = [m for m in methods if m in group["methods"]]
-        if rows_with is not None and not set(shown) & set(rows_with):
+        if rows_with is not None and not shown & set(rows_with):
             continue
-        common = [c for c in group["cells"] if all(m in c["methods"] for m in shown)]
-        if len(common) < len(group["cells"]):
-            group = pooled(common)[key]
         slots = group["methods"]
-        summaries = {m: method_summary(slots[m]) for m in methods if m in slots}
+        summaries = {m: method_summary(slots[m]) for m in methods if m in shown}
         if not summaries:
             continue
         best = _marks(summaries)
-        row = [backend, task, POLICY_LABELS.get(policy, policy), spec, fault, profile,
+        seeds = ", ".join(str(c["config"]["seed"]) for c in sorted(group["cells"], key=lambda c: c["config"]["seed"]))
+        row = [backend, task, POLICY_LABELS.get(policy, policy), spec, fault, profile, seeds,
                str(summaries[next(iter(summaries))]["n"])]
         row += [_rate_cell(summaries[m], m in best) if m in summaries else "–" for m in methods]
         row += [_significance(summaries[m]) if m in summaries else "–" for m in paired]

@@ -324,7 +324,8 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         sections += ["## MORTAR variants and the sham control",
                      comparison_table(baseline, variants, paper=False, rows_with=("mortar+", "mortar-carry", "sham")),
                      "`mortar+` takes ε and the iteration count chosen per cell on validation seeds (disjoint from the "
-                     "evaluation seeds) among (0.1, 3), (0.1, 10), (0.3, 3), (0.3, 10), the paper's first; the choices "
+                     "evaluation seeds) among (0.1, 3), (0.1, 10), (0.3, 3), (0.3, 10), the paper's first, and not repairing "
+                     "at all, chosen only when strictly better than every setting; the choices "
                      "and their validation success are in each cell file under `pipeline.bim_settings`. `mortar-carry` keeps "
                      "a repair's patch on the following actions, decaying like the collection noise (what M's label "
                      "assumed). `sham` flags "

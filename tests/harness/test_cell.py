@@ -76,14 +76,15 @@ def test_table_and_paired_statistics_match_hand_computed_values(cells):
     for cell in stored:
         row = rows[cell["config"]["spec"]]
         ori = np.asarray(cell["methods"]["none"]["robustness"]) > 0
-        for col, m in ((7, "none"), (8, "safeexp"), (9, "mortar")):
+        assert row[6] == str(cell["config"]["seed"])
+        for col, m in ((8, "none"), (9, "safeexp"), (10, "mortar")):
             ok = np.asarray(cell["methods"][m]["robustness"]) > 0
             low, high = _wilson(int(ok.sum()), ok.size)
             assert row[col].strip("*") == f"{ok.mean():.2f} [{low:.2f}, {high:.2f}]"
         ok = np.asarray(cell["methods"]["mortar"]["robustness"]) > 0
         gained, lost = int(np.sum(~ori & ok)), int(np.sum(ori & ~ok))
         p = _mcnemar(gained, lost)
-        assert row[11].startswith(f"+{gained} −{lost} p={p:.2g}")
+        assert row[12].startswith(f"+{gained} −{lost} p={p:.2g}")
         assert cell["methods"]["mortar"]["vs_none"] == pytest.approx({"gained": gained, "lost": lost, "p_value": p})
 
 

@@ -44,7 +44,7 @@ def folder(tmp_path):
     cells = tmp_path / "cells"
     cells.mkdir()
     specs = [cell("mujoco", "peg_in_hole", "standard", 0, {"none": 14, "safeexp": 12, "mortar": 18, "sham": 15}),
-             cell("mujoco", "peg_in_hole", "standard", 1, {"none": 16, "safeexp": 12, "mortar": 18}),
+             cell("mujoco", "peg_in_hole", "standard", 1, {"none": 16, "safeexp": 12, "mortar": 18, "mortar-carry": 4}),
              {**cell("pybullet", "peg_in_hole", "standard", 0, {"none": 10, "safeexp": 10, "mortar": 11, "sham": 9, "nm3": 10}),
               "code_digest": "abcdefabcdef0000",
               "extensions": [{"methods": ["sham"], "code_digest": "feedfacecafe0000", "seconds": 1.0}]},
@@ -63,7 +63,7 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     # MuJoCo, two seeds pooled: Ori 30/40, MORTAR 36/40
     row = next(line for line in report.splitlines() if line.startswith("| mujoco | peg_in_hole | PPO | standard | none "))
     cells = row.strip("| ").split(" | ")
-    assert cells[6] == "40" and cells[7].startswith("0.75 [") and cells[9] == "**0.90 [0.77, 0.96]**"
+    assert cells[6] == "0, 1" and cells[7] == "40" and cells[8].startswith("0.75 [") and cells[10] == "**0.90 [0.77, 0.96]**"
     # the paper's row beside ours: Ori / SafeExp / MORTAR = 0.82 / 0.74 / 0.86
     assert cells[-1] == "0.82 / 0.74 / 0.86"
     # the RQ1 row puts the baselines beside the model: majority / sign / M(s) / M(s,a)
@@ -79,8 +79,12 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     # a method that only seed 0 carries is compared with the others on seed 0's episodes alone
     variants = report.split("## MORTAR variants and the sham control")[1].split("\n## ")[0]
     rows = [line.strip("| ").split(" | ") for line in variants.splitlines() if line.startswith("| mujoco")]
-    assert len(rows) == 1 and rows[0][4:7] == ["none", "quick", "20"]
-    assert rows[0][7].startswith("0.70 [") and rows[0][8].startswith("**0.90 [") and rows[0][9].startswith("0.75 [")
+    # seeds 0 and 1 carry different variants: one row each, on its own seed's episodes
+    assert len(rows) == 2 and rows[0][4:8] == ["none", "quick", "0", "20"] and rows[1][4:8] == ["none", "quick", "1", "20"]
+    header = next(line for line in variants.splitlines() if line.startswith("| backend")).strip("| ").split(" | ")
+    ori, mortar, carry, sham = (header.index(name) for name in ("Ori", "MORTAR", "MORTAR-carry", "sham"))
+    assert rows[0][ori].startswith("0.70 [") and rows[0][mortar].startswith("**0.90 [") and rows[0][sham].startswith("0.75 [")
+    assert rows[0][carry] == "–" and rows[1][sham] == "–" and rows[1][carry].startswith("0.20 [")
     # a fault's table shows the methods its own cells carry (NM(3) ran only without a fault)
     delay = report.split("## Fault: delay")[1].split("\n## ")[0]
     assert "| MORTAR |" in delay and "NM(3)" not in delay and "NM(3)" in report.split("## RQ3")[1]
@@ -90,7 +94,8 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     assert "noise search: boom" in report and "CPU X, 2 cores" in report
     with open(folder / "out" / "cells.csv") as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == 4 * 3 + 3 + 1 and {r["method"] for r in rows} == {"none", "safeexp", "mortar", "sham", "nm3", ""}
+    assert len(rows) == 4 * 3 + 4 + 1
+    assert {r["method"] for r in rows} == {"none", "safeexp", "mortar", "sham", "mortar-carry", "nm3", ""}
     for name in ("success.png", "repair_time.png"):
         assert (folder / "out" / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
