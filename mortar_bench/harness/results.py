@@ -42,8 +42,21 @@ def stored(folder: str | Path, config: CellConfig) -> dict[str, Any] | None:
 
 
 def covers(data: dict[str, Any] | None, config: CellConfig) -> bool:
-    """Whether a stored result (from :func:`stored`) has every method ``config`` asks for."""
-    return data is not None and set(config.methods) <= set(data["methods"])
+    """Whether a stored result (from :func:`stored`) has every method ``config`` asks for,
+    with any settings tuned on validation seeds chosen among today's candidates."""
+    return data is not None and set(config.methods) <= set(data["methods"]) and not _tuned_elsewhere(data, config)
+
+
+def _tuned_elsewhere(data: dict[str, Any], config: CellConfig) -> bool:
+    """mortar+'s stored settings were chosen among other candidates than BIM_CANDIDATES: the
+    cell is extended, which tunes again and re-runs what the new choice changes."""
+    from mortar_bench.harness.cell import BIM_CANDIDATES
+    from mortar_bench.repairers import artefacts_needed
+
+    if "bim_settings" not in artefacts_needed([m for m in config.methods if m != "none"]):
+        return False
+    tried = data["pipeline"].get("bim_settings", {}).get("validation", [])
+    return [{k: t[k] for k in ("epsilon", "iterations")} for t in tried] != list(BIM_CANDIDATES)
 
 
 def finished(folder: str | Path, config: CellConfig) -> dict[str, Any] | None:

@@ -2,6 +2,7 @@
 cache shared between them, the result files, and the table's numbers against values
 computed here by hand from the per-episode robustness."""
 import json
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -140,6 +141,29 @@ def test_mortar_plus_is_run_again_when_its_tuned_settings_change(cache_dir, monk
     assert result.methods["mortar"]["robustness_all_specs"] == stored["methods"]["mortar"]["robustness_all_specs"]
     assert result.pipeline["bim_settings"]["chosen"] == chosen
     assert [e["methods"] for e in result.to_json()["extensions"]] == [["mortar+"]]
+
+
+def test_a_cell_tuned_among_other_candidates_is_not_covered(cache_dir, tmp_path):
+    """A stored mortar+ whose settings were chosen among an older candidate set does not count as
+    done: `run` extends the cell, tuning again among today's candidates."""
+    from mortar_bench.commands import harness as commands
+    from mortar_bench.harness.cell import BIM_CANDIDATES
+    from mortar_bench.harness.results import cell_path, covers, read_cell
+
+    config = CellConfig("mujoco", "point_reach", "scripted", "strict", methods=("none", "mortar", "mortar+"),
+                        profile="smoke")
+    out = tmp_path / "cells"
+    commands.run_configs([config], out, jobs=1, fresh=False, progress=False, cache_dir=cache_dir)
+    stored = read_cell(cell_path(out, config))
+    assert covers(stored, config)
+    stored["pipeline"]["bim_settings"]["validation"] = stored["pipeline"]["bim_settings"]["validation"][:-1]
+    cell_path(out, config).write_text(json.dumps(stored))
+    assert not covers(read_cell(cell_path(out, config)), config)
+    assert covers(read_cell(cell_path(out, config)), replace(config, methods=("none", "mortar")))
+    commands.run_configs([config], out, jobs=1, fresh=False, progress=False, cache_dir=cache_dir)
+    again = read_cell(cell_path(out, config))
+    assert len(again["pipeline"]["bim_settings"]["validation"]) == len(BIM_CANDIDATES) and covers(again, config)
+    assert len(again["extensions"]) == 1
 
 
 def test_mortar_plus_may_choose_not_to_repair():
