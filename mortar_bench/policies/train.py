@@ -20,12 +20,16 @@ STOP_EVAL_SEED = 10_000  # their first seed, apart from the zoo's evaluation see
 #: an early stop needs the one-sided 95 % Clopper–Pearson lower bound of those episodes' success
 #: to reach the zoo's target, ``confirm_success`` (0.9; not ``stop_at_success``, 0.95, which no
 #: 50 episodes can confirm: 50 of 50 give a bound of 0.94). A policy of true success 0.89
-#: confirms a 0.9 target with probability
-#: 0.02 under this rule (49 of 50 needed), against 0.62 under the earlier one (18 of 20 episodes);
-#: one of true success 0.97 still stops early with probability 0.56
+#: passes that first draw with probability 0.02 (49 of 50 needed), against 0.62 under the
+#: earliest rule (18 of 20 episodes). A draw that passes is checked by a second draw of as many
+#: episodes (the seeds after them), and the bound is taken over both (96 of 100 needed): robosuite
+#: ball_balance TRPO stopped on 49 of 50 alone and then scored 0.82 on the zoo's seeds (175 of 200
+#: on other seeds). Per checkpoint, a policy of true success 0.89 now stops with probability 0.004
+#: and 0.88 with 0.002; one of 0.97 still stops with probability 0.53
 STOP_CONFIDENCE = 0.95
-STOP_RULE = (f"{STOP_EVAL_EPISODES} deterministic episodes from seed {STOP_EVAL_SEED}; stop when the one-sided "
-             f"{STOP_CONFIDENCE:.0%} Clopper–Pearson lower bound of their standard-spec success reaches confirm_success")
+STOP_RULE = (f"{STOP_EVAL_EPISODES} deterministic episodes from seed {STOP_EVAL_SEED}, then {STOP_EVAL_EPISODES} more "
+             f"if they clear the target; stop when the one-sided {STOP_CONFIDENCE:.0%} Clopper–Pearson lower bound of "
+             "the standard-spec success over all of them reaches confirm_success")
 #: rl-zoo's EvalCallback(best_model_save_path), for tasks whose training success swings instead of
 #: settling (``keep_best`` in the hyper-parameter table): the same validation episodes at every
 #: checkpoint, never the zoo's evaluation seeds, so the zoo's figure for the chosen one is unbiased
@@ -203,7 +207,7 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
 
     eval_env = None
 
-    def deterministic_success() -> float:
+    def deterministic_success(first_seed: int = STOP_EVAL_SEED) -> float:
         """Success of the deterministic policy, which is what the zoo ships: a stochastic
         policy's training success can be above it (ball_catch: 0.95 against 0.85)."""
         nonlocal eval_env
@@ -215,7 +219,7 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
         def act(obs: np.ndarray) -> np.ndarray:
             return model.predict(venv.normalize_obs(obs.astype(np.float32)), deterministic=True)[0]
 
-        episodes = run_episodes(eval_env, act, STOP_EVAL_EPISODES, seed=STOP_EVAL_SEED)
+        episodes = run_episodes(eval_env, act, STOP_EVAL_EPISODES, seed=first_seed)
         return summarise(episodes)["standard"]["success_rate"]
 
 
@@ -240,12 +244,16 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
             confirmed = deterministic_success() if candidate or keep_best else None
             if keep_best:
                 consider_best(confirmed)
+            second = None
+            if candidate and stop_confirmed(round(confirmed * STOP_EVAL_EPISODES), STOP_EVAL_EPISODES, confirm_at):
+                second = deterministic_success(STOP_EVAL_SEED + STOP_EVAL_EPISODES)
             returns = [e["r"] for e in self.model.ep_info_buffer]
             run.log_progress({"timesteps": int(self.model.num_timesteps), "wall_seconds": round(elapsed, 1),
                               "train_success": success, "deterministic_success": confirmed,
+                              "second_draw_success": second,
                               "episode_return": float(np.mean(returns)) if returns else None})
-            return not (candidate and stop_confirmed(round(confirmed * STOP_EVAL_EPISODES),
-                                                     STOP_EVAL_EPISODES, confirm_at))
+            return not (second is not None and stop_confirmed(round((confirmed + second) * STOP_EVAL_EPISODES),
+                                                              2 * STOP_EVAL_EPISODES, confirm_at))
 
         def _on_training_end(self) -> None:
             self.bar.close()

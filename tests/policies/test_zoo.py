@@ -51,6 +51,29 @@ def test_training_stops_once_successful_and_resume_keeps_it_stopped(tmp_path, mo
     assert again["timesteps"] == run["timesteps"] and again["resumed_at"] == []  # nothing was trained
 
 
+@pytest.mark.parametrize("second, stops", [(1.0, True), (0.8, False)])
+def test_a_passing_draw_is_checked_by_a_second_one(tmp_path, monkeypatch, second, stops):
+    """50 of 50 on the first draw and 50 of 50 on the second stop the run; 40 of 50 on the second
+    (90 of 100 in all, lower bound 0.84) do not, and it trains to its budget."""
+    from mortar_bench import rollout
+    from mortar_bench.policies import train as train_module
+
+    hp = train_module.hyperparameters("ppo", "point_reach")
+    hp = {**hp, "stop_at_success": 0.0, "model": {**hp["model"], "n_steps": 512, "batch_size": 64, "n_epochs": 1}}
+    monkeypatch.setattr(train_module, "hyperparameters", lambda algo, task: hp)
+    monkeypatch.setattr(train_module, "CHECKPOINT_EVERY", 512)
+    monkeypatch.setattr(train_module, "SUCCESS_WINDOW", 1)
+    seeds = []
+    monkeypatch.setattr(rollout, "run_episodes", lambda env, act, n, seed: seeds.append(seed) or [seed])
+    monkeypatch.setattr(rollout, "summarise", lambda episodes: {"standard": {
+        "success_rate": 1.0 if episodes[0] == train_module.STOP_EVAL_SEED else second}})
+    run = train("mujoco", "point_reach", "ppo", steps=1536, n_envs=1, run_dir=tmp_path / "run")
+    assert seeds[:2] == [train_module.STOP_EVAL_SEED, train_module.STOP_EVAL_SEED + train_module.STOP_EVAL_EPISODES]
+    assert run["stopped_early"] == stops and (run["timesteps"] == 512) == stops
+    curve = [json.loads(line) for line in (tmp_path / "run" / "progress.jsonl").read_text().splitlines()]
+    assert curve[0]["second_draw_success"] == second
+
+
 def test_an_early_stop_needs_the_lower_confidence_bound_to_clear_the_target():
     """50 episodes at 49/50 clear a 0.9 target (lower bound 0.91); 48/50 do not (0.88), though
     their rate 0.96 would have under the old rule; a target of 0 is always cleared."""
