@@ -130,11 +130,14 @@ class Run:
 
     def verified_best(self) -> tuple[Path, Path, dict[str, Any]]:
         best = self.best()
-        zip_path, norm = self.folder / best["zip"], self.folder / best["normalizer"]
-        if sha256(zip_path) != best["sha256"] or sha256(norm) != best["normalizer_sha256"]:
-            raise RuntimeError(f"best checkpoint in {self.folder} does not match its recorded sha256; "
-                               "delete the folder to restart")
-        return zip_path, norm, best
+        return *self._verified(best, "best checkpoint"), best
+
+    def _verified(self, record: dict[str, Any], what: str) -> tuple[Path, Path]:
+        """A record's policy and normaliser, refused if their bytes are not the ones this run wrote."""
+        zip_path, norm = self.folder / record["zip"], self.folder / record["normalizer"]
+        if sha256(zip_path) != record["sha256"] or sha256(norm) != record["normalizer_sha256"]:
+            raise RuntimeError(f"{what} in {self.folder} does not match its recorded sha256; delete the folder to restart")
+        return zip_path, norm
 
     def log_progress(self, record: dict[str, Any]) -> None:
         """One line per checkpoint: the learning curve that explains a manifest row."""
@@ -144,10 +147,7 @@ class Run:
     def verified_checkpoint(self) -> tuple[Path, Path, dict[str, Any]]:
         """The last checkpoint, refused if its bytes are not the ones this run wrote."""
         state = self.state()
-        zip_path, norm = self.folder / state["zip"], self.folder / state["normalizer"]
-        if sha256(zip_path) != state["sha256"] or sha256(norm) != state["normalizer_sha256"]:
-            raise RuntimeError(f"checkpoint in {self.folder} does not match its recorded sha256; delete the folder to restart")
-        return zip_path, norm, state
+        return *self._verified(state, "checkpoint"), state
 
 
 def train(backend: str, task: str, algo: str, steps: int | None = None, seed: int = 0, n_envs: int | None = None,

@@ -182,3 +182,15 @@ def test_keep_best_remembers_the_best_across_a_resume(tmp_path, monkeypatch):
     assert first["timesteps"] == 512
     again = _keep_best_training(tmp_path, monkeypatch, [0.5, 0.9, 0.9], steps=1536, resume=True)
     assert again["timesteps"] == 512 and again["checkpoint_selection"]["trained_timesteps"] == 1536
+
+
+def test_a_tampered_best_checkpoint_is_refused(tmp_path, monkeypatch):
+    from mortar_bench.policies.train import Run
+
+    _keep_best_training(tmp_path, monkeypatch, [1.0, 0.5], steps=512)
+    run = Run(tmp_path / "run")
+    assert run.verified_best()[0].name == "best.zip"
+    with open(tmp_path / "run" / "best.zip", "ab") as f:
+        f.write(b"\0")
+    with pytest.raises(RuntimeError, match="best checkpoint .* does not match its recorded sha256"):
+        run.verified_best()
