@@ -31,9 +31,9 @@ SEED_STRIDE = 10_000_000
 EVAL_SEED_OFFSET = 2_000_000
 VALIDATION_SEED_OFFSET = 3_000_000  # where methods tuned per cell choose their settings
 #: mortar+'s candidates, the paper's first (it wins ties): larger steps and more of them
-#: move M further than the paper's 3 × 0.1, which moves it by a few % of its spread
-#: mortar+'s choices, the paper's first (it wins ties); the last is not repairing at all, so a
-#: cell whose validation seeds say that repair hurts gets the original policy's actions
+#: move M further than the paper's 3 × 0.1, which moves it by a few % of its spread; the last
+#: is not repairing at all, so a cell whose validation seeds say that repair hurts gets the
+#: original policy's actions
 BIM_CANDIDATES = ({"epsilon": 0.1, "iterations": 3}, {"epsilon": 0.1, "iterations": 10},
                   {"epsilon": 0.3, "iterations": 3}, {"epsilon": 0.3, "iterations": 10},
                   {"epsilon": 0.0, "iterations": 0})

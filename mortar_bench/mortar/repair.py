@@ -293,9 +293,7 @@ class RepairWrapper(gym.Wrapper):
 
     def reset(self, **kwargs):
         self._obs, info = self.env.reset(**kwargs)
-        reset = getattr(self.repairer, "reset", None)
-        if callable(reset):
-            reset(kwargs.get("seed"))
+        reset_policy(self.repairer, kwargs.get("seed"))  # a repairer with episode state starts afresh
         return self._obs, info
 
     def step(self, action):
