@@ -12,13 +12,21 @@ from mortar_bench.io import write_atomic
 from mortar_bench.report.rq1 import collection_summary, fit_summary, read_result, stem
 
 
+def _has_baselines(fitted: dict) -> bool:
+    """Every spec of a ``*_fit.json`` was skipped or fitted by a version that records the
+    baseline diagnostics (``rq1``: null where the task has none, absent before they existed)."""
+    return all("skipped" in m or "rq1" in m for m in fitted["specs"].values())
+
+
 def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], trajectories: int, jobs: int,
             folder: Path, datasets: Path = Path(".cache/datasets"), predictors: Path = Path(".cache/predictors"),
             force: bool = False, progress: bool = False) -> list[str]:
     """``collect --noise auto`` and ``fit`` for every task x policy, one JSON pair per cell.
 
     A cell whose two JSON files exist is skipped unless ``force`` (an interrupted grid resumes
-    where it stopped) or unless they came from a zoo policy that has since been re-trained. A
+    where it stopped), unless they came from a zoo policy that has since been re-trained, or
+    unless a spec's fit predates the trivial baselines and undecided pairs (``rq1``), which
+    the table would show as "–". A
     zoo policy the zoo does not have is skipped with a message: the grid uses zoo policies
     *where they exist*. Returns the stems written.
     """
@@ -37,7 +45,8 @@ def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], traject
                 print(f"rq1: skipping {name}: {err}", file=sys.stderr)
                 continue
             if not force and fitted.exists() and collected.exists() and \
-                    read_result(collected, "collect").get("policy_id") in (None, current):
+                    read_result(collected, "collect").get("policy_id") in (None, current) and \
+                    _has_baselines(read_result(fitted, "fit")):
                 print(f"rq1: {name} done already (--force to redo)", file=sys.stderr)
                 continue
             print(f"rq1: {name}: collecting {trajectories} trajectories", file=sys.stderr)

@@ -12,6 +12,7 @@ from mortar_bench.harness.stats import aggregate, probability_of_improvement
 from mortar_bench.io import write_atomic
 from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, fault_label, method_summary,
                                        pooled, timing_table)
+from mortar_bench.report.rq1 import DIAGNOSTIC_HEADER, DIAGNOSTIC_NOTE, DiagnosticSummary, diagnostic_columns
 
 RQ2_METHODS = ("none", "safeexp", "mortar")
 #: one colour per method in every plot
@@ -34,19 +35,13 @@ def _methods_present(cells: list[dict], wanted: tuple[str, ...]) -> list[str]:
     return [m for m in wanted if m in have]
 
 
-RQ1_PREDICTORS = (("majority", "majority"), ("sign_of_running", "sign"), ("state_only", "M(s)"), ("model", "M(s,a)"))
-
-
 def rq1_table(cells: list[dict]) -> str:
     """Per cell: the predictor beside the trivial baselines on the same test pairs, on all
     of them and on the undecided ones, and how far one BIM step moves it."""
-    names = " / ".join(label for _, label in RQ1_PREDICTORS)
-    header = ["backend", "task", "policy", "spec", "seed", "profile", "σ", "noisy success", f"accuracy {names}",
-              f"AUC {names}", "undecided pairs", f"undecided AUC {names}", "F1 M(s,a)", "unsafe→safe",
-              "BIM step / spread (crosses ψ_thres)", "SafeExp R² Δc"]
+    header = ["backend", "task", "policy", "spec", "seed", "profile", "σ", "noisy success", *DIAGNOSTIC_HEADER,
+              "F1 M(s,a)", "unsafe→safe", "SafeExp R² Δc"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    averages: dict[str, list[float]] = defaultdict(list)
-    flagged = 0
+    summary = DiagnosticSummary()
     for cell in sorted(cells, key=lambda c: c["cell_id"]):
         if cell["status"] != "done" or cell["fault"]["name"] != "none" or "predictor" not in cell["pipeline"]:
             continue
@@ -54,43 +49,13 @@ def rq1_table(cells: list[dict]) -> str:
         predictor = p["predictor"]
         m, diag = predictor["test_metrics"], predictor.get("rq1")
         r2 = p.get("safety_layer", {}).get("test_r2_constraint_change")
-        row = [c["backend"], c["task"], POLICY_LABELS.get(c["policy"], c["policy"]), c["spec"], str(c["seed"]),
-               c["profile"], f"{p['sigma']:.3g}", f"{p['dataset_success_rate']:.2f}"]
-        if diag:
-            def triple(part: str, key: str) -> str:
-                values = diag[part]
-                return " / ".join(f"{values[k][key]:.2f}" if k in values else "–" for k, _ in RQ1_PREDICTORS)
-            step = diag["bim_step"]
-            row += [triple("all", "accuracy"), triple("all", "roc_auc"), f"{diag['undecided_fraction']:.2f}",
-                    triple("undecided", "roc_auc") if diag["undecided"] else "–"]
-            if diag["degenerate"]:
-                flagged += 1
-                row[3] += " (degenerate)"
-            else:
-                for k, _ in RQ1_PREDICTORS:
-                    averages[f"accuracy {k}"].append(diag["all"][k]["accuracy"])
-                    averages[f"AUC {k}"].append(diag["all"][k]["roc_auc"])
-                    if diag["undecided"]:
-                        averages[f"undecided AUC {k}"].append(diag["undecided"][k]["roc_auc"])
-            bim = (f"{step['step_to_spread']:.3f} ({step['step_crosses_threshold']:.2f})"
-                   if step["unsafe_predicted_pairs"] else "no unsafe prediction")
-        else:
-            row += [f"– / – / – / {m['accuracy']:.2f}", f"– / – / – / {m['roc_auc']:.2f}", "–", "–"]
-            bim = "–"
-        row += [f"{m['f1']:.3f}", f"{m['unsafe_predicted_safe']:.3f}", bim, "–" if r2 is None else f"{r2:.3f}"]
+        flag = " (degenerate)" if diag and diag["degenerate"] else ""
+        summary.add(diag)
+        row = [c["backend"], c["task"], POLICY_LABELS.get(c["policy"], c["policy"]), c["spec"] + flag, str(c["seed"]),
+               c["profile"], f"{p['sigma']:.3g}", f"{p['dataset_success_rate']:.2f}", *diagnostic_columns(diag, m),
+               f"{m['f1']:.3f}", f"{m['unsafe_predicted_safe']:.3f}", "–" if r2 is None else f"{r2:.3f}"]
         lines.append("| " + " | ".join(row) + " |")
-    notes = ["", "Baselines on the same test pairs: *majority* predicts the training split's majority class; *sign* says "
-             "safe iff the spec's running robustness (the observation's last entries) is positive; *M(s)* is a model of "
-             "the same size on the state alone, so M(s,a) − M(s) is what the action adds. *Undecided* pairs are those "
-             "whose label the running robustness does not fix yet (◇ not yet met; □ not yet broken inside its window). "
-             "*BIM step / spread*: the mean change of M by one BIM step (ε = 0.1) on pairs M predicts unsafe, over the "
-             "std of M; in brackets the share of those steps that cross ψ_thres = 0."]
-    if averages:
-        notes.append(f"Means over {len(averages['accuracy model'])} cells ({flagged} degenerate cells, with a minority "
-                     "class under 5 % of the test pairs, left out): " + "; ".join(
-                         f"{key.replace('sign_of_running', 'sign').replace('state_only', 'M(s)').replace('model', 'M(s,a)')}"
-                         f" {np.nanmean(v):.3f}" for key, v in averages.items()) + ".")
-    return "\n".join(lines) + "\n" + "\n".join(notes) + "\n"
+    return "\n".join(lines) + "\n\n" + DIAGNOSTIC_NOTE + "\n" + summary.text("cells") + "\n"
 
 
 def repair_diagnostics(cells: list[dict], methods: list[str]) -> str:

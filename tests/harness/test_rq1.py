@@ -56,6 +56,21 @@ def test_a_retrained_zoo_policy_makes_its_cell_stale(tmp_path, monkeypatch, coll
     assert run_rq1(*args) == ["mujoco_point_reach_zoo-ppo"] and len(collect_calls) == 2
 
 
+def test_a_fit_made_before_the_baseline_diagnostics_is_redone(tmp_path, monkeypatch, collect_calls):
+    monkeypatch.setattr(zoo, "MANIFEST", tmp_path / "empty_manifest.json")
+    folder = tmp_path / "rq1"
+    args = ("mujoco", ["point_reach"], ["scripted"], 40, 1, folder, tmp_path / "ds", tmp_path / "pred")
+    assert run_rq1(*args) == ["mujoco_point_reach"]
+    path = folder / "mujoco_point_reach_fit.json"
+    fitted = json.loads(path.read_text())
+    assert "rq1" in fitted["specs"]["standard"]  # null: the synthetic task has no running robustness
+    del fitted["specs"]["standard"]["rq1"]
+    path.write_text(json.dumps(fitted))  # what a fit of an older version wrote
+    assert run_rq1(*args) == ["mujoco_point_reach"] and len(collect_calls) == 2
+    assert "rq1" in json.loads(path.read_text())["specs"]["standard"]
+    assert run_rq1(*args) == []
+
+
 def test_a_cell_with_one_class_is_recorded_as_skipped_and_the_grid_goes_on(tmp_path, monkeypatch, capsys):
     from mortar_bench.mortar import collect as collect_module
     from mortar_bench.report.rq1 import render_rq1

@@ -22,16 +22,3 @@ def test_backends_report_writes_markdown_and_json(tmp_path, capsys):
             assert f"| {task} | {backend} | 1.00" in md  # scripted succeeds on episode 0
     assert "250 µs / 100 µs / 60% / 4000" in md
     assert not list(tmp_path.glob("*.tmp"))
-
-
-def test_rq1_report_reads_scripted_and_zoo_rows(tmp_path):
-    from mortar_bench.report.rq1 import render_rq1
-
-    collect = {"trajectories": 10, "sigma": 0.5, "standard": {"success_rate": 0.6}}
-    fit = {"specs": {"standard": {"accuracy": 0.8, "f1": 0.7, "roc_auc": 0.9, "mse": 0.01, "unsafe_predicted_safe": 0.2}}}
-    for stem in ("mujoco_cube_stack", "pybullet_point_reach_zoo-ppo"):
-        (tmp_path / f"{stem}_collect.json").write_text(json.dumps(collect))
-        (tmp_path / f"{stem}_fit.json").write_text(json.dumps(fit))
-    md = render_rq1(tmp_path)
-    assert "| mujoco | cube_stack | scripted | standard | 10 | 0.5 | 0.60 | 0.800 |" in md
-    assert "| pybullet | point_reach | zoo-ppo | standard |" in md
