@@ -26,13 +26,16 @@ ENTRY_POINT_GROUP = "mortar_bench.repairers"
 class Artefacts:
     """What a cell has fitted for its repairers: MORTAR's predictor (``FastPredictor``)
     and, where a method needs them, the SafeExp safety layer and the BIM settings chosen on
-    validation seeds (``{"epsilon": ..., "iterations": ...}``, for ``mortar+``). ``alpha`` is
+    validation seeds (``{"epsilon": ..., "iterations": ...}``, for ``mortar+``), and the
+    predictor fitted on counterfactual branches of the policy's own episodes (for
+    ``mortar-cf``, :mod:`mortar_bench.mortar.branches`). ``alpha`` is
     the patch scale α every predictor-based repairer applies (paper §3.3), so that a study of
     α (``repair-eval --alpha``) goes through the same factories as the harness."""
 
     predictor: FastPredictor | None = None
     safety_layer: Any = None
     bim_settings: dict[str, Any] | None = None
+    branch_predictor: FastPredictor | None = None
     alpha: float = ALPHA
 
     def need(self, what: str, method: str) -> Any:
@@ -74,9 +77,12 @@ def _tuned_mortar(artefacts: Artefacts) -> Repairer:
     return MortarRepairer(predictor, alpha=artefacts.alpha, **settings)
 
 
-def _carried(artefacts: Artefacts) -> Repairer:
-    predictor = artefacts.need("predictor", "mortar-carry")
-    return CarriedMortarRepairer(predictor, carry_decay(predictor.meta["task"]), alpha=artefacts.alpha)
+def _carried(what: str, method: str) -> Factory:
+    def build(artefacts: Artefacts) -> Repairer:
+        predictor = artefacts.need(what, method)
+        return CarriedMortarRepairer(predictor, carry_decay(predictor.meta["task"]), alpha=artefacts.alpha)
+
+    return build
 
 
 def _safeexp(artefacts: Artefacts) -> Repairer:
@@ -112,8 +118,12 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("nm100", _optimiser("Nelder-Mead", 100), "MORTAR's repair problem, Nelder-Mead, 100 iterations"),
     RepairerEntry("co3", _optimiser("COBYLA", 3), "MORTAR's repair problem, COBYLA, 3 evaluations"),
     RepairerEntry("co100", _optimiser("COBYLA", 100), "MORTAR's repair problem, COBYLA, 100 evaluations"),
-    RepairerEntry("mortar-carry", _carried, "MORTAR whose patch carries over to the next actions, decaying like "
-                  "the collection noise M was fitted on (ρ = exp(−dt/0.25 s))"),
+    RepairerEntry("mortar-carry", _carried("predictor", "mortar-carry"), "MORTAR whose patch carries over to the next "
+                  "actions, decaying like the collection noise M was fitted on (ρ = exp(−dt/0.25 s))"),
+    RepairerEntry("mortar-cf", _carried("branch_predictor", "mortar-cf"),
+                  "mortar-carry with M fitted on counterfactual branches of the policy's own episodes (a perturbed "
+                  "action for 0.25 s from a saved state, then the policy), not on noisy trajectories",
+                  needs=("branch_predictor",)),
     RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham"), alpha=artefacts.alpha),
                   "control: MORTAR's monitor and step budget with random step signs instead of ∇ₐM's",
                   needs=("predictor",)),

@@ -24,6 +24,7 @@ _DATA = ("mortar_bench.tasks", "mortar_bench.backends", "mortar_bench.policies",
 CODE_OF: dict[str, tuple[str, ...]] = {
     "noise": _DATA,
     "dataset": _DATA,
+    "branches": (*_DATA, "mortar_bench.mortar.branches"),
     "predictor": ("mortar_bench.mortar.predictor",),  # plus its dataset's key, which holds the dataset's code
     "safety_layer": ("mortar_bench.baselines.safeexp", "mortar_bench.tasks"),
     "episodes": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),

@@ -2,7 +2,9 @@
 evaluated for a list of methods (repairer names).
 
 Pipeline: the policy's noise level (cached search) → its noisy dataset → the predictor
-and, when a method needs it, the SafeExp layer, all fitted on that dataset → evaluation
+and, when a method needs it, the SafeExp layer, all fitted on that dataset (and, for
+mortar-cf, a counterfactual dataset of the policy's own episodes branched at saved states,
+with its own predictor) → evaluation
 episodes of the *original* policy under the fault, with every method on identical seeds →
 one result. Datasets, models and the original policy's episodes come from the content-keyed
 cache, so cells that share them (the two specs of a task, other methods) reuse them."""
@@ -42,6 +44,10 @@ NOISE_BAND = (0.4, 0.8)  # noisy success the dataset aims at (paper Table 3)
 #: quantiles of the per-step times kept in a result, for distribution plots
 TIME_QUANTILES = np.linspace(0.0, 1.0, 101)
 DEFAULT_METHODS = ("none", "safeexp", "mortar")
+#: mortar-cf's counterfactual data (mortar/branches.py): 4 undecided steps of each base episode,
+#: 4 branches from each with AR(1) noise of σ 1 (actions are normalised to [-1, 1]) for 0.25 s,
+#: then the policy. Chosen on `repair-eval` seeds (4,000,000 + i), never on the grid's.
+BRANCH_PLAN = {"points": 4, "actions": 4, "sigma": 1.0, "hold": 0.25}
 
 
 class CellError(RuntimeError):
@@ -145,7 +151,8 @@ def one_thread():
         torch.set_num_threads(threads)
 
 
-def predictor_for(config: CellConfig, profile: Profile, dataset, dataset_path: Path, cache: Cache, progress: bool):
+def predictor_for(config: CellConfig, profile: Profile, dataset, dataset_path: Path, cache: Cache, progress: bool,
+                  what: str = "predictor"):
     from mortar_bench.mortar.predictor import LabelBalanceError, TrainedPredictor, fit
 
     def make():
@@ -153,11 +160,27 @@ def predictor_for(config: CellConfig, profile: Profile, dataset, dataset_path: P
             with one_thread():
                 return fit(dataset, config.spec, seed=config.seed, max_epochs=profile.max_epochs, progress=progress)
         except LabelBalanceError as err:
-            raise CellError(f"predictor: {err}") from None
+            raise CellError(f"{what}: {err}") from None
 
     return cache.get("predictor", {"dataset": dataset_path.name, "spec": config.spec, "seed": config.seed,
                                    "max_epochs": profile.max_epochs},
                      make, lambda t, p: t.save(p), TrainedPredictor.load, ".pt")
+
+
+def branches_for(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress: bool):
+    """The counterfactual dataset of mortar-cf: ``profile.branch_episodes`` base episodes of the
+    policy alone from the pipeline seed's first seed, each with its branches (cached per policy
+    and seed; both specs share it)."""
+    from mortar_bench.mortar.branches import BranchPlan, collect_branches
+    from mortar_bench.mortar.dataset import Dataset
+
+    start = config.seed * SEED_STRIDE
+    fields = {**_policy_fields(config), "plan": BRANCH_PLAN, "base_episodes": profile.branch_episodes,
+              "first_seed": start}
+    return cache.get("branches", fields,
+                     lambda: collect_branches(config.backend, config.task, config.policy, profile.branch_episodes,
+                                              BranchPlan(**BRANCH_PLAN), start, jobs, progress, fields["policy_id"]),
+                     lambda d, p: d.save(p), Dataset.load, ".npz")
 
 
 def safety_layer_for(config: CellConfig, profile: Profile, dataset, dataset_path: Path, cache: Cache):
@@ -189,6 +212,7 @@ class _Evaluation:
     predictor: str | None
     safety_layer: str | None
     bim_settings: tuple[tuple[str, Any], ...] | None = None
+    branch_predictor: str | None = None
 
     def _repairer(self, method: str, loaded: dict[str, Any]):
         from mortar_bench.baselines.safeexp import SafetyLayer
@@ -199,7 +223,8 @@ class _Evaluation:
             loaded["artefacts"] = Artefacts(
                 predictor=TrainedPredictor.load(self.predictor).fast() if self.predictor else None,
                 safety_layer=SafetyLayer.load(self.safety_layer) if self.safety_layer else None,
-                bim_settings=dict(self.bim_settings) if self.bim_settings else None)
+                bim_settings=dict(self.bim_settings) if self.bim_settings else None,
+                branch_predictor=TrainedPredictor.load(self.branch_predictor).fast() if self.branch_predictor else None)
         return make_repairer(method, loaded["artefacts"])
 
     def __call__(self, items: tuple[tuple[str, int], ...]) -> list[dict[str, Any]]:
@@ -410,6 +435,8 @@ def prepare(config: CellConfig, cache: Cache, stage: str, jobs: int = 1, progres
         noise = noise_level(config, profile, cache, jobs, progress)
         if stage == "data":
             dataset_for(config, profile, float(noise["sigma"]), cache, jobs, progress)
+            if "branch_predictor" in artefacts_needed(config.methods):
+                branches_for(config, profile, cache, jobs, progress)
             fault = Fault.parse(config.fault).with_defaults(sigma=float(noise["sigma"]))
             original_episodes(config, profile, fault, cache, jobs, progress)
     except CellError:
@@ -432,6 +459,7 @@ def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipel
     if {s: [r["robustness"][s] for r in original] for s in old} != old:
         return {}
     fields = {"predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
+              "branch_predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
               "safety_layer": ("test_r2_next_constraint", "test_r2_constraint_change")}
     for model, keys in fields.items():
         if model in pipeline and model in earlier["pipeline"]:
@@ -453,9 +481,13 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     sigma = float(noise["sigma"])
     dataset, dataset_path = dataset_for(config, profile, sigma, cache, jobs, progress)
     needs = artefacts_needed(config.methods)
-    predictor = predictor_path = layer = layer_path = None
+    predictor = predictor_path = layer = layer_path = branch_predictor = branch_path = branches = None
     if "predictor" in needs:
         predictor, predictor_path = predictor_for(config, profile, dataset, dataset_path, cache, progress)
+    if "branch_predictor" in needs:
+        branches, branches_path = branches_for(config, profile, cache, jobs, progress)
+        branch_predictor, branch_path = predictor_for(config, profile, branches, branches_path, cache, progress,
+                                                      "branch predictor")
     if "safety_layer" in needs:
         layer, layer_path = safety_layer_for(config, profile, dataset, dataset_path, cache)
     fault = Fault.parse(config.fault).with_defaults(sigma=sigma)
@@ -463,7 +495,8 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     tuned = tuned_bim(config, profile, fault, predictor_path, cache, jobs, progress) if "bim_settings" in needs else None
     job = _Evaluation(config.backend, config.task, config.policy, fault,
                       str(predictor_path) if predictor_path else None, str(layer_path) if layer_path else None,
-                      tuple(sorted(tuned["chosen"].items())) if tuned else None)
+                      tuple(sorted(tuned["chosen"].items())) if tuned else None,
+                      str(branch_path) if branch_path else None)
     original = original_episodes(config, profile, fault, cache, jobs, progress)
     pipeline: dict[str, Any] = {
         "sigma": sigma, "noise_search": noise.get("search", []), "dataset": dataset_path.name,
@@ -472,10 +505,13 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
         "policy_id": dataset.meta.get("policy_id"), "eval_seeds": [seeds[0], seeds[-1]],
     }
     if predictor is not None:
-        meta = predictor.meta
-        pipeline["predictor"] = {"file": predictor_path.name, "test_metrics": meta["test_metrics"], "rq1": meta.get("rq1"),
-                                 "epochs": meta["epochs"], "psi_max": meta["psi_max"], "a_min": meta["a_min"],
-                                 "a_max": meta["a_max"]}
+        pipeline["predictor"] = _model_summary(predictor, predictor_path)
+    if branch_predictor is not None:
+        pipeline["branch_predictor"] = {**_model_summary(branch_predictor, branch_path), "plan": BRANCH_PLAN,
+                                        "dataset": branches_path.name, "base_episodes": profile.branch_episodes,
+                                        "dataset_trajectories": branches.n_trajectories,
+                                        "dataset_pairs": int(len(branches.obs)),
+                                        "branch_labels": branches.meta["branch_labels"][config.spec]}
     if tuned is not None:
         pipeline["bim_settings"] = tuned
     if layer is not None:
@@ -498,6 +534,12 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
         methods = {m: methods[m] for m in config.methods}
     return CellResult(config, "done", None, methods, pipeline, time.perf_counter() - start, fault,
                       earlier if kept else None, tuple(others))
+
+
+def _model_summary(trained, path: Path) -> dict[str, Any]:
+    meta = trained.meta
+    return {"file": path.name, "test_metrics": meta["test_metrics"], "rq1": meta.get("rq1"), "epochs": meta["epochs"],
+            "psi_max": meta["psi_max"], "a_min": meta["a_min"], "a_max": meta["a_max"]}
 
 
 _TIMES = ("policy_seconds", "repair_seconds", "step_seconds")

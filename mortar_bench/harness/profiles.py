@@ -17,6 +17,7 @@ class Profile:
     episodes: int  # evaluation episodes per method
     max_epochs: int  # of the predictor and the safety layer (early stopping decides before)
     validation: int  # episodes per candidate setting of methods tuned on validation seeds (mortar+)
+    branch_episodes: int  # base episodes of the counterfactual dataset (mortar-cf), each with its branches
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -24,10 +25,10 @@ class Profile:
 
 PROFILES: dict[str, Profile] = {p.name: p for p in (
     # checks the whole pipeline in seconds (tests, CI, a new backend); its numbers mean nothing
-    Profile("smoke", trajectories=24, pilot=10, episodes=8, max_epochs=5, validation=4),
-    Profile("quick", trajectories=200, pilot=30, episodes=100, max_epochs=100, validation=30),
-    Profile("standard", trajectories=600, pilot=100, episodes=100, max_epochs=200, validation=50),
-    Profile("paper", trajectories=5000, pilot=100, episodes=200, max_epochs=200, validation=100),
+    Profile("smoke", trajectories=24, pilot=10, episodes=8, max_epochs=5, validation=4, branch_episodes=10),
+    Profile("quick", trajectories=200, pilot=30, episodes=100, max_epochs=100, validation=30, branch_episodes=40),
+    Profile("standard", trajectories=600, pilot=100, episodes=100, max_epochs=200, validation=50, branch_episodes=150),
+    Profile("paper", trajectories=5000, pilot=100, episodes=200, max_epochs=200, validation=100, branch_episodes=300),
 )}
 
 

@@ -206,6 +206,10 @@ def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int
     trivial baselines, a state-only model and the undecided pairs beside them
     (:mod:`mortar_bench.mortar.diagnostics`)."""
     train_t, val_t, test_t = split_trajectories(dataset.n_trajectories, seed, dataset.meta.get("groups"))
+    if not (len(train_t) and len(val_t) and len(test_t)):
+        unit = "base episodes" if dataset.meta.get("groups") is not None else "trajectories"
+        raise ValueError(f"too few {unit} for a 7:1:2 train/validation/test split "
+                         f"({len(train_t)}/{len(val_t)}/{len(test_t)}); collect at least 10")
     scores = dataset.scores[spec]
     train_scores = scores[train_t]
     if np.all(train_scores > 0):

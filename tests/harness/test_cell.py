@@ -212,3 +212,23 @@ def test_an_earlier_result_whose_pipeline_does_not_replay_is_not_kept(cells, cac
     result = run_cell(config, Cache(cache_dir), earlier=earlier)
     assert {m for m, _ in items} == {"mortar", "sham"} and list(result.methods) == ["none", "mortar", "sham"]
     assert result.to_json()["extensions"] == []
+
+
+def test_mortar_cf_fits_on_branches_of_the_policys_own_episodes_and_extends_a_finished_cell(cells, cache_dir,
+                                                                                           monkeypatch):
+    from mortar_bench.harness.cell import BRANCH_PLAN
+    from mortar_bench.mortar.dataset import Dataset
+
+    stored = cells[0][1][2]  # the strict cell: the scripted controller meets the standard spec on every branch
+    items = _evaluated(monkeypatch)
+    config = CellConfig("mujoco", "point_reach", "scripted", "strict", methods=("none", "mortar-cf"), profile="smoke")
+    result = run_cell(config, Cache(cache_dir), earlier=stored)
+    assert result.status == "done" and {m for m, _ in items} == {"mortar-cf"}
+    assert list(result.methods) == ["none", "safeexp", "mortar", "mortar-cf"]
+    branch = result.pipeline["branch_predictor"]
+    assert branch["file"] != result.pipeline["predictor"]["file"] and branch["plan"] == BRANCH_PLAN
+    data = Dataset.load(cache_dir / "branches" / branch["dataset"])
+    # every base episode and its branches form one group, kept on one side of the split
+    assert len(set(data.meta["groups"])) == TINY.branch_episodes < branch["dataset_trajectories"] == data.n_trajectories
+    assert data.meta["branches"] == {"points": 4, "actions": 4, "hold_s": 0.25} and data.meta["sigma"] == 1.0
+    assert 0 < branch["branch_labels"]["branches"] and result.methods["mortar-cf"]["repair_rate"] > 0

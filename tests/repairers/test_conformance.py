@@ -17,7 +17,7 @@ from tests.mortar.synthetic import synthetic_dataset
 TASK = TASKS["point_reach"]  # the safety layer needs a task; the synthetic predictor takes its sizes
 OBS_DIM = TASK.obs_dim
 NAMES = list(repairer_entries())
-MONITORED = {"mortar", "mortar+", "mortar-carry", "nm3", "nm100", "co3", "co100"}
+MONITORED = {"mortar", "mortar+", "mortar-carry", "mortar-cf", "nm3", "nm100", "co3", "co100"}
 OPTIMISERS = {"nm3", "nm100", "co3", "co100"}
 INFO_KEYS = {"repaired", "psi_before", "psi_after", "model_evals", "seconds"}
 
@@ -35,10 +35,18 @@ def random_safety_layer(seed=0):
 
 @pytest.fixture(scope="module")
 def artefacts():
-    predictor = fit(synthetic_dataset(obs_dim=OBS_DIM), seed=0, max_epochs=40).fast()
-    predictor.meta["task"] = TASK.name  # it stands in for a point_reach predictor (mortar-carry reads the task's dt)
+    predictor, branch_predictor = (fit(synthetic_dataset(obs_dim=OBS_DIM), seed=seed, max_epochs=40).fast()
+                                   for seed in (0, 1))
+    for p in (predictor, branch_predictor):
+        p.meta["task"] = TASK.name  # they stand in for point_reach predictors (mortar-carry reads the task's dt)
     return Artefacts(predictor=predictor, safety_layer=random_safety_layer(),
-                     bim_settings={"epsilon": 0.3, "iterations": 10})
+                     bim_settings={"epsilon": 0.3, "iterations": 10}, branch_predictor=branch_predictor)
+
+
+def bounds(name, artefacts):
+    """The action box of the predictor that ``name`` repairs with."""
+    used = artefacts.branch_predictor if "branch_predictor" in repairer_entries()[name].needs else artefacts.predictor
+    return tuple(np.asarray(used.meta[k]) for k in ("a_min", "a_max"))
 
 
 def fresh(repairer):
@@ -62,7 +70,7 @@ def test_interface_bounds_and_determinism(name, artefacts):
     repairer = make_repairer(name, artefacts)
     # the bounds a repairer promises: the predictor's action box, or the env's for SafeExp
     low, high = ((artefacts.safety_layer.low, artefacts.safety_layer.high) if name == "safeexp" else
-                 (np.asarray(artefacts.predictor.meta[k]) for k in ("a_min", "a_max")))
+                 bounds(name, artefacts))
     for o, a in zip(*pairs(60)):
         out, info = fresh(repairer).repair(o, a)
         assert INFO_KEYS <= set(info) and info["seconds"] >= 0
@@ -127,13 +135,14 @@ def test_cobyla_moves_within_three_evaluations(artefacts):
     assert moved and 0 < np.median(moved) <= 0.2
 
 
-@pytest.mark.parametrize("name", sorted(n for n, e in repairer_entries().items() if "predictor" in e.needs))
+@pytest.mark.parametrize("name", sorted(n for n, e in repairer_entries().items()
+                                        if {"predictor", "branch_predictor"} & set(e.needs)))
 def test_the_patch_scale_reaches_every_predictor_based_repairer(name, artefacts):
     """α scales the patch a − a₀ (paper §3.3): half the scale, half the move, for actions
     whose patch stays inside the box."""
     half = make_repairer(name, dataclasses.replace(artefacts, alpha=0.5))
     full = make_repairer(name, artefacts)
-    low, high = (np.asarray(artefacts.predictor.meta[k]) for k in ("a_min", "a_max"))
+    low, high = bounds(name, artefacts)
     centre = (low + high) / 2
     compared = 0
     for o in pairs(40)[0]:
@@ -144,6 +153,13 @@ def test_the_patch_scale_reaches_every_predictor_based_repairer(name, artefacts)
             np.testing.assert_allclose((out_half - centre)[inside], 0.5 * (out_full - centre)[inside], atol=1e-9)
             compared += np.any(out_full[inside] != centre[inside])
     assert compared >= 5
+
+
+def test_mortar_cf_repairs_with_the_counterfactual_predictor_alone(artefacts):
+    repairer = make_repairer("mortar-cf", artefacts)
+    assert repairer.predictor is artefacts.branch_predictor and repairer.decay == pytest.approx(np.exp(-TASK.dt / 0.25))
+    with pytest.raises(ValueError, match="'mortar-cf' needs a fitted branch predictor"):
+        make_repairer("mortar-cf", Artefacts(predictor=artefacts.predictor))
 
 
 def test_unknown_names_list_the_choices(artefacts):
