@@ -58,6 +58,31 @@ def rq1_table(cells: list[dict]) -> str:
     return "\n".join(lines) + "\n\n" + DIAGNOSTIC_NOTE + "\n" + summary.text("cells") + "\n"
 
 
+def branch_rq1_table(cells: list[dict]) -> str:
+    """mortar-cf's predictors, fitted on counterfactual branches of the policy's own episodes:
+    the same diagnostics as :func:`rq1_table`, and how often a branch's action changed the
+    outcome at all (the ceiling on what any model of (s, a) can learn from a)."""
+    header = ["backend", "task", "policy", "spec", "seed", "base episodes", "pairs",
+              "branch points with mixed labels", "branches flipping the base's label", *DIAGNOSTIC_HEADER]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    summary = DiagnosticSummary()
+    for cell in sorted(cells, key=lambda c: c["cell_id"]):
+        branch = cell["pipeline"].get("branch_predictor") if cell["status"] == "done" else None
+        if branch is None or cell["fault"]["name"] != "none":
+            continue
+        c, labels, diag = cell["config"], branch["branch_labels"], branch.get("rq1")
+        summary.add(diag)
+        flag = " (degenerate)" if diag and diag["degenerate"] else ""
+        row = [c["backend"], c["task"], POLICY_LABELS.get(c["policy"], c["policy"]), c["spec"] + flag, str(c["seed"]),
+               str(branch["base_episodes"]), f"{branch['dataset_pairs']:,}", f"{labels['disagreeing_points']:.2f}",
+               f"{labels['flipped_branches']:.2f}", *diagnostic_columns(diag, branch["test_metrics"])]
+        lines.append("| " + " | ".join(row) + " |")
+    note = ("Each base episode of the policy alone is branched at 4 undecided steps into 4 branches of σ = 1 action "
+            "noise for 0.25 s, then the policy (`pipeline.branch_predictor`); the test split holds whole base "
+            "episodes with their branches, so its pairs are the policy's own states, not the noisy dataset's.")
+    return "\n".join(lines) + "\n\n" + note + " " + DIAGNOSTIC_NOTE + "\n" + summary.text("cells") + "\n"
+
+
 def repair_diagnostics(cells: list[dict], methods: list[str]) -> str:
     """Of the repaired steps: how often the repaired action is predicted safe, and the mean
     predicted gain; the number that says whether a repair did what the model promised."""
@@ -261,7 +286,8 @@ def write_report(folder: Path, out: Path) -> list[Path]:
     baseline = {k: g for k, g in groups.items() if k[4] == "none"}
     faults = sorted({k[4] for k in groups} - {"none"})
     profile_lines = [f"`{p.name}`: {p.trajectories} noisy trajectories, noise-search pilot {p.pilot}, "
-                     f"{p.episodes} evaluation episodes per method" for p in PROFILES.values()]
+                     f"{p.episodes} evaluation episodes per method, {p.branch_episodes} base episodes of counterfactual "
+                     f"branches (mortar-cf)" for p in PROFILES.values()]
     failed = [c for c in cells if c["status"] != "done"]
     sections = [
         "# mortar-bench report",
@@ -298,6 +324,8 @@ def write_report(folder: Path, out: Path) -> list[Path]:
                      "then the policy (`pipeline.branch_predictor`). `sham` flags "
                      "the same steps as MORTAR and spends the same step budget in random directions: where MORTAR "
                      "does no better than the sham, its effect is that of perturbing the flagged steps, not of ∇ₐM."]
+    if any("branch_predictor" in c.get("pipeline", {}) for c in cells):
+        sections += ["### RQ1 of mortar-cf's counterfactual predictors (test split)", branch_rq1_table(cells)]
     if len(rq3) > 2:
         sections += ["## RQ3: optimisers for MORTAR's repair problem",
                      comparison_table(baseline, rq3, rows_with=RQ3_METHODS[2:]),

@@ -104,3 +104,27 @@ def test_report_of_an_empty_folder_says_what_to_run(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "no cell files" in err and "mortar-bench run" in err
+
+
+def test_mortar_cf_cells_get_the_rq1_of_their_counterfactual_predictor(tmp_path):
+    def report(*cells):
+        folder = tmp_path / f"cells{len(cells)}"
+        folder.mkdir()
+        for c in cells:
+            (folder / f"{c['cell_id']}.json").write_text(json.dumps(c))
+        assert main(["report", str(folder), "--out", str(tmp_path / f"out{len(cells)}")]) == 0
+        return (tmp_path / f"out{len(cells)}" / "REPORT.md").read_text()
+
+    plain = cell("mujoco", "point_reach", "strict", 0, {"none": 10, "mortar": 12})
+    cf = cell("mujoco", "point_reach", "strict", 1, {"none": 10, "mortar": 12, "mortar-cf": 16})
+    predictor = cf["pipeline"]["predictor"]
+    cf["pipeline"]["branch_predictor"] = {
+        **predictor, "rq1": {**predictor["rq1"], "undecided": {k: {"roc_auc": auc} for k, auc in (
+            ("majority", 0.5), ("sign_of_running", 0.34), ("state_only", 0.96), ("model", 0.97))}}, "base_episodes": 150,
+        "dataset_pairs": 537852, "branch_labels": {"disagreeing_points": 0.26, "flipped_branches": 0.13}}
+    section = report(plain, cf).split("### RQ1 of mortar-cf's counterfactual predictors")[1].split("\n#")[0]
+    rows = [line for line in section.splitlines() if line.startswith("| mujoco")]
+    assert rows == ["| mujoco | point_reach | PPO | strict | 1 | 150 | 537,852 | 0.26 | 0.13 | 0.60 / 0.80 / 0.85 / 0.90 "
+                    "| 0.80 / 0.90 / 0.93 / 0.95 | 0.40 | 0.50 / 0.34 / 0.96 / 0.97 | 0.020 (0.10) |"]
+    assert "reaches 0.90 on 1 of 1." in section
+    assert "### RQ1 of mortar-cf" not in report(plain)
