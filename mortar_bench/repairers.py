@@ -28,7 +28,8 @@ class Artefacts:
     and, where a method needs them, the SafeExp safety layer and the BIM settings chosen on
     validation seeds (``{"epsilon": ..., "iterations": ...}``, for ``mortar+``), and the
     predictor fitted on counterfactual branches of the policy's own episodes (for
-    ``mortar-cf``, :mod:`mortar_bench.mortar.branches`). ``alpha`` is
+    ``mortar-cf``, :mod:`mortar_bench.mortar.branches`) with the choice, on validation seeds,
+    whether to use it at all (``cf_settings``, for ``mortar-cf+``). ``alpha`` is
     the patch scale α every predictor-based repairer applies (paper §3.3), so that a study of
     α (``repair-eval --alpha``) goes through the same factories as the harness."""
 
@@ -36,6 +37,7 @@ class Artefacts:
     safety_layer: Any = None
     bim_settings: dict[str, Any] | None = None
     branch_predictor: FastPredictor | None = None
+    cf_settings: dict[str, Any] | None = None
     alpha: float = ALPHA
 
     def need(self, what: str, method: str) -> Any:
@@ -77,10 +79,15 @@ def _tuned_mortar(artefacts: Artefacts) -> Repairer:
     return MortarRepairer(predictor, alpha=artefacts.alpha, **settings)
 
 
-def _carried(what: str, method: str) -> Factory:
+def _carried(what: str, method: str, settings: str | None = None) -> Factory:
+    """A carried-patch MORTAR on the ``what`` predictor; with ``settings``, the BIM settings
+    chosen on validation seeds, zero iterations being the choice not to repair."""
     def build(artefacts: Artefacts) -> Repairer:
+        chosen = artefacts.need(settings, method) if settings else {}
+        if chosen.get("iterations", 1) == 0:
+            return NoRepair()
         predictor = artefacts.need(what, method)
-        return CarriedMortarRepairer(predictor, carry_decay(predictor.meta["task"]), alpha=artefacts.alpha)
+        return CarriedMortarRepairer(predictor, carry_decay(predictor.meta["task"]), alpha=artefacts.alpha, **chosen)
 
     return build
 
@@ -124,6 +131,9 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
                   "mortar-carry with M fitted on counterfactual branches of the policy's own episodes (a perturbed "
                   "action for 0.25 s from a saved state, then the policy), not on noisy trajectories",
                   needs=("branch_predictor",)),
+    RepairerEntry("mortar-cf+", _carried("branch_predictor", "mortar-cf+", "cf_settings"),
+                  "mortar-cf where the cell's validation seeds say it does better than not repairing, the original "
+                  "action elsewhere (mortar+'s rule)", needs=("branch_predictor", "cf_settings")),
     RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham"), alpha=artefacts.alpha),
                   "control: MORTAR's monitor and step budget with random step signs instead of ∇ₐM's",
                   needs=("predictor",)),

@@ -29,6 +29,7 @@ CODE_OF: dict[str, tuple[str, ...]] = {
     "safety_layer": ("mortar_bench.baselines.safeexp", "mortar_bench.tasks"),
     "episodes": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
     "bim_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
+    "cf_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
 }
 
 

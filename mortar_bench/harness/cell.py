@@ -39,6 +39,9 @@ VALIDATION_SEED_OFFSET = 3_000_000  # where methods tuned per cell choose their 
 BIM_CANDIDATES = ({"epsilon": 0.1, "iterations": 3}, {"epsilon": 0.1, "iterations": 10},
                   {"epsilon": 0.3, "iterations": 3}, {"epsilon": 0.3, "iterations": 10},
                   {"epsilon": 0.0, "iterations": 0})
+#: mortar-cf+'s candidates: mortar-cf as registered, or not repairing, chosen only when strictly
+#: better on the validation seeds (the same rule as mortar+'s)
+CF_CANDIDATES = ({"epsilon": 0.1, "iterations": 3}, {"epsilon": 0.0, "iterations": 0})
 CHUNK = 10  # episodes per worker task
 NOISE_BAND = (0.4, 0.8)  # noisy success the dataset aims at (paper Table 3)
 #: quantiles of the per-step times kept in a result, for distribution plots
@@ -213,6 +216,7 @@ class _Evaluation:
     safety_layer: str | None
     bim_settings: tuple[tuple[str, Any], ...] | None = None
     branch_predictor: str | None = None
+    cf_settings: tuple[tuple[str, Any], ...] | None = None
 
     def _repairer(self, method: str, loaded: dict[str, Any]):
         from mortar_bench.baselines.safeexp import SafetyLayer
@@ -224,7 +228,8 @@ class _Evaluation:
                 predictor=TrainedPredictor.load(self.predictor).fast() if self.predictor else None,
                 safety_layer=SafetyLayer.load(self.safety_layer) if self.safety_layer else None,
                 bim_settings=dict(self.bim_settings) if self.bim_settings else None,
-                branch_predictor=TrainedPredictor.load(self.branch_predictor).fast() if self.branch_predictor else None)
+                branch_predictor=TrainedPredictor.load(self.branch_predictor).fast() if self.branch_predictor else None,
+                cf_settings=dict(self.cf_settings) if self.cf_settings else None)
         return make_repairer(method, loaded["artefacts"])
 
     def __call__(self, items: tuple[tuple[str, int], ...]) -> list[dict[str, Any]]:
@@ -375,25 +380,27 @@ def validation_seeds(seed: int, episodes: int) -> list[int]:
     return [VALIDATION_SEED_OFFSET + seed * SEED_STRIDE + i for i in range(episodes)]
 
 
-def tuned_bim(config: CellConfig, profile: Profile, fault: Fault, predictor_path: Path, cache: Cache, jobs: int,
-              progress: bool) -> dict[str, Any]:
-    """mortar+'s ε and iteration count: the candidate with the highest success on validation
-    seeds (never the evaluation seeds), the paper's settings winning ties."""
+def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, method: str, candidates: tuple[dict, ...],
+                   job_for, model: dict[str, str], cache: Cache, jobs: int, progress: bool) -> dict[str, Any]:
+    """The settings of ``method`` (its artefact, ``job_for(candidate)`` evaluates it) with the
+    highest success on validation seeds (never the evaluation seeds), the first candidate
+    winning ties: mortar+'s ε and iteration count, mortar-cf+'s repair or not. ``model``
+    names the fitted file the candidates repair with, for the cache key."""
     seeds = validation_seeds(config.seed, profile.validation)
 
     def make() -> dict[str, Any]:
         tried = []
-        for candidate in BIM_CANDIDATES:
-            job = _Evaluation(config.backend, config.task, config.policy, fault, str(predictor_path), None,
-                              tuple(sorted(candidate.items())))
-            rows = _evaluate(job, [("mortar+", s) for s in seeds], jobs, progress, f"{_desc(config)} validate {candidate}")
+        for candidate in candidates:
+            rows = _evaluate(job_for(candidate), [(method, s) for s in seeds], jobs, progress,
+                             f"{_desc(config)} validate {method} {candidate}")
             tried.append({**candidate, "success_rate": float(np.mean([r["robustness"][config.spec] > 0 for r in rows]))})
         best = max(tried, key=lambda t: t["success_rate"])  # max keeps the first of equals: the paper's
         return {"chosen": {"epsilon": best["epsilon"], "iterations": best["iterations"]}, "validation": tried,
                 "seeds": [seeds[0], len(seeds)]}
 
-    return cache.get_json("bim_settings", {"predictor": predictor_path.name, "fault": fault.label(),
-                                           "seeds": [seeds[0], len(seeds)], "candidates": BIM_CANDIDATES}, make)
+    kind = "bim_settings" if method == "mortar+" else "cf_settings"
+    return cache.get_json(kind, {**model, "fault": fault.label(), "seeds": [seeds[0], len(seeds)],
+                                 "candidates": candidates}, make)
 
 
 def run_cell(config: CellConfig, cache: Cache | None = None, jobs: int = 1, progress: bool = False,
@@ -466,12 +473,13 @@ def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipel
             if any(pipeline[model][k] != earlier["pipeline"][model][k] for k in keys):
                 return {}
     stale: set[str] = set()
-    new_bim, old_bim = pipeline.get("bim_settings"), earlier["pipeline"].get("bim_settings")
-    if new_bim and old_bim and new_bim["chosen"] != old_bim["chosen"]:
-        entries = repairer_entries()
-        stale = {m for m in earlier["methods"] if m in entries and "bim_settings" in entries[m].needs}
-        if not stale <= set(requested):
-            return {}
+    entries = repairer_entries()
+    for kind in ("bim_settings", "cf_settings"):
+        new, old = pipeline.get(kind), earlier["pipeline"].get(kind)
+        if new and old and new["chosen"] != old["chosen"]:
+            stale |= {m for m in earlier["methods"] if m in entries and kind in entries[m].needs}
+    if not stale <= set(requested):
+        return {}
     return {m: r for m, r in earlier["methods"].items() if m != "none" and m not in stale}
 
 
@@ -492,11 +500,19 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
         layer, layer_path = safety_layer_for(config, profile, dataset, dataset_path, cache)
     fault = Fault.parse(config.fault).with_defaults(sigma=sigma)
     seeds = eval_seeds(config.seed, profile.episodes)
-    tuned = tuned_bim(config, profile, fault, predictor_path, cache, jobs, progress) if "bim_settings" in needs else None
+    tuned = gate = None
+    if "bim_settings" in needs:
+        tuned = tuned_settings(config, profile, fault, "mortar+", BIM_CANDIDATES, lambda candidate: _Evaluation(
+            config.backend, config.task, config.policy, fault, str(predictor_path), None, tuple(sorted(candidate.items()))),
+            {"predictor": predictor_path.name}, cache, jobs, progress)
+    if "cf_settings" in needs:
+        gate = tuned_settings(config, profile, fault, "mortar-cf+", CF_CANDIDATES, lambda candidate: _Evaluation(
+            config.backend, config.task, config.policy, fault, None, None, None, str(branch_path),
+            tuple(sorted(candidate.items()))), {"branch_predictor": branch_path.name}, cache, jobs, progress)
     job = _Evaluation(config.backend, config.task, config.policy, fault,
                       str(predictor_path) if predictor_path else None, str(layer_path) if layer_path else None,
                       tuple(sorted(tuned["chosen"].items())) if tuned else None,
-                      str(branch_path) if branch_path else None)
+                      str(branch_path) if branch_path else None, tuple(sorted(gate["chosen"].items())) if gate else None)
     original = original_episodes(config, profile, fault, cache, jobs, progress)
     pipeline: dict[str, Any] = {
         "sigma": sigma, "noise_search": noise.get("search", []), "dataset": dataset_path.name,
@@ -514,6 +530,8 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
                                         "branch_labels": branches.meta["branch_labels"][config.spec]}
     if tuned is not None:
         pipeline["bim_settings"] = tuned
+    if gate is not None:
+        pipeline["cf_settings"] = gate
     if layer is not None:
         pipeline["safety_layer"] = {"file": layer_path.name, **{k: layer.meta[k] for k in (
             "constraints", "test_r2_next_constraint", "test_r2_constraint_change")}}

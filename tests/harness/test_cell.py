@@ -216,15 +216,22 @@ def test_an_earlier_result_whose_pipeline_does_not_replay_is_not_kept(cells, cac
 
 def test_mortar_cf_fits_on_branches_of_the_policys_own_episodes_and_extends_a_finished_cell(cells, cache_dir,
                                                                                            monkeypatch):
-    from mortar_bench.harness.cell import BRANCH_PLAN
+    from mortar_bench.harness.cell import BRANCH_PLAN, VALIDATION_SEED_OFFSET, eval_seeds
     from mortar_bench.mortar.dataset import Dataset
 
     stored = cells[0][1][2]  # the strict cell: the scripted controller meets the standard spec on every branch
     items = _evaluated(monkeypatch)
-    config = CellConfig("mujoco", "point_reach", "scripted", "strict", methods=("none", "mortar-cf"), profile="smoke")
+    config = CellConfig("mujoco", "point_reach", "scripted", "strict", methods=("none", "mortar-cf", "mortar-cf+"),
+                        profile="smoke")
     result = run_cell(config, Cache(cache_dir), earlier=stored)
-    assert result.status == "done" and {m for m, _ in items} == {"mortar-cf"}
-    assert list(result.methods) == ["none", "safeexp", "mortar", "mortar-cf"]
+    assert result.status == "done" and list(result.methods) == ["none", "safeexp", "mortar", "mortar-cf", "mortar-cf+"]
+    # mortar-cf+ chose between mortar-cf and no repair on validation seeds, then ran on the evaluation seeds
+    gate = result.pipeline["cf_settings"]
+    validation = [s for m, s in items if m == "mortar-cf+" and s >= VALIDATION_SEED_OFFSET]
+    assert gate["seeds"] == [VALIDATION_SEED_OFFSET, TINY.validation] and len(validation) == 2 * TINY.validation
+    assert {s for m, s in items if m == "mortar-cf"} == set(eval_seeds(0, TINY.episodes))
+    twin = "none" if gate["chosen"]["iterations"] == 0 else "mortar-cf"
+    assert result.methods["mortar-cf+"]["robustness"] == result.methods[twin]["robustness"]
     branch = result.pipeline["branch_predictor"]
     assert branch["file"] != result.pipeline["predictor"]["file"] and branch["plan"] == BRANCH_PLAN
     data = Dataset.load(cache_dir / "branches" / branch["dataset"])

@@ -10,14 +10,14 @@ import pytest
 
 from mortar_bench.baselines.safeexp import SafetyLayer
 from mortar_bench.mortar import fit
-from mortar_bench.repairers import Artefacts, make_repairer, repairer_entries
+from mortar_bench.repairers import Artefacts, NoRepair, make_repairer, repairer_entries
 from mortar_bench.tasks import TASKS
 from tests.mortar.synthetic import synthetic_dataset
 
 TASK = TASKS["point_reach"]  # the safety layer needs a task; the synthetic predictor takes its sizes
 OBS_DIM = TASK.obs_dim
 NAMES = list(repairer_entries())
-MONITORED = {"mortar", "mortar+", "mortar-carry", "mortar-cf", "nm3", "nm100", "co3", "co100"}
+MONITORED = {"mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "nm3", "nm100", "co3", "co100"}
 OPTIMISERS = {"nm3", "nm100", "co3", "co100"}
 INFO_KEYS = {"repaired", "psi_before", "psi_after", "model_evals", "seconds"}
 
@@ -40,7 +40,8 @@ def artefacts():
     for p in (predictor, branch_predictor):
         p.meta["task"] = TASK.name  # they stand in for point_reach predictors (mortar-carry reads the task's dt)
     return Artefacts(predictor=predictor, safety_layer=random_safety_layer(),
-                     bim_settings={"epsilon": 0.3, "iterations": 10}, branch_predictor=branch_predictor)
+                     bim_settings={"epsilon": 0.3, "iterations": 10}, branch_predictor=branch_predictor,
+                     cf_settings={"epsilon": 0.1, "iterations": 3})
 
 
 def bounds(name, artefacts):
@@ -160,6 +161,10 @@ def test_mortar_cf_repairs_with_the_counterfactual_predictor_alone(artefacts):
     assert repairer.predictor is artefacts.branch_predictor and repairer.decay == pytest.approx(np.exp(-TASK.dt / 0.25))
     with pytest.raises(ValueError, match="'mortar-cf' needs a fitted branch predictor"):
         make_repairer("mortar-cf", Artefacts(predictor=artefacts.predictor))
+    gated = make_repairer("mortar-cf+", artefacts)
+    assert gated.predictor is artefacts.branch_predictor and (gated.epsilon, gated.iterations) == (0.1, 3)
+    declined = make_repairer("mortar-cf+", dataclasses.replace(artefacts, cf_settings={"epsilon": 0.0, "iterations": 0}))
+    assert isinstance(declined, NoRepair)
 
 
 def test_unknown_names_list_the_choices(artefacts):
