@@ -185,7 +185,7 @@ def _dataset_specs(dataset, choice: str) -> list[str]:
 def _cmd_fit(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from mortar_bench.mortar import Dataset, LabelBalanceError, fit
+    from mortar_bench.mortar import Dataset, FitError, fit
     from mortar_bench.report.rq1 import fit_summary, rq1_baseline_lines
 
     path = Path(args.dataset)
@@ -195,7 +195,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     for spec in specs:
         try:
             trained = fit(dataset, spec, seed=args.seed, progress=sys.stderr.isatty())
-        except LabelBalanceError as err:
+        except FitError as err:
             print(f"mortar-bench: error: {err}", file=sys.stderr)
             return 1
         reports[spec] = fit_summary(trained, trained.save(Path(args.out_dir) / f"{path.stem}_{spec}.pt"))

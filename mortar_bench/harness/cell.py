@@ -156,13 +156,13 @@ def one_thread():
 
 def predictor_for(config: CellConfig, profile: Profile, dataset, dataset_path: Path, cache: Cache, progress: bool,
                   what: str = "predictor"):
-    from mortar_bench.mortar.predictor import LabelBalanceError, TrainedPredictor, fit
+    from mortar_bench.mortar.predictor import FitError, TrainedPredictor, fit
 
     def make():
         try:
             with one_thread():
                 return fit(dataset, config.spec, seed=config.seed, max_epochs=profile.max_epochs, progress=progress)
-        except LabelBalanceError as err:
+        except FitError as err:
             raise CellError(f"{what}: {err}") from None
 
     return cache.get("predictor", {"dataset": dataset_path.name, "spec": config.spec, "seed": config.seed,

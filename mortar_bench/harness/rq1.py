@@ -30,7 +30,7 @@ def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], traject
     zoo policy the zoo does not have is skipped with a message: the grid uses zoo policies
     *where they exist*. Returns the stems written.
     """
-    from mortar_bench.mortar import LabelBalanceError, fit
+    from mortar_bench.mortar import FitError, fit
     from mortar_bench.mortar.collect import collect
     from mortar_bench.policies.zoo import PolicyFileError, policy_id
 
@@ -57,7 +57,7 @@ def run_rq1(backend: str, tasks: Sequence[str], policies: Sequence[str], traject
             for spec in dataset.scores:
                 try:
                     trained = fit(dataset, spec, progress=progress)
-                except LabelBalanceError as err:  # a degenerate cell is a finding, not a crash
+                except FitError as err:  # a degenerate cell is a finding, not a crash
                     print(f"rq1: {name} {spec}: skipped: {err}", file=sys.stderr)
                     specs[spec] = {"skipped": str(err)}
                     continue

@@ -25,8 +25,16 @@ _EXPECTED = f"a predictor checkpoint written by `mortar-bench fit` ({FORMAT} for
 _REMEDY = "Make one with: mortar-bench fit --dataset DATASET"
 
 
-class LabelBalanceError(ValueError):
+class FitError(ValueError):
+    """The dataset cannot give a predictor; the message says why and what to collect instead."""
+
+
+class LabelBalanceError(FitError):
     """The training labels are all safe or all unsafe: nothing to separate."""
+
+
+class SplitError(FitError):
+    """Too few trajectories (or base episodes) for a train, a validation and a test part."""
 
 
 def _torch():
@@ -206,16 +214,16 @@ def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int
     trivial baselines, a state-only model and the undecided pairs beside them
     (:mod:`mortar_bench.mortar.diagnostics`)."""
     train_t, val_t, test_t = split_trajectories(dataset.n_trajectories, seed, dataset.meta.get("groups"))
-    if not (len(train_t) and len(val_t) and len(test_t)):
-        unit = "base episodes" if dataset.meta.get("groups") is not None else "trajectories"
-        raise ValueError(f"too few {unit} for a 7:1:2 train/validation/test split "
-                         f"({len(train_t)}/{len(val_t)}/{len(test_t)}); collect at least 10")
     scores = dataset.scores[spec]
     train_scores = scores[train_t]
     if np.all(train_scores > 0):
         raise LabelBalanceError(f"every training trajectory satisfies the {spec} spec: raise the noise (--noise)")
     if np.all(train_scores <= 0):
         raise LabelBalanceError(f"no training trajectory satisfies the {spec} spec: lower the noise (--noise)")
+    if not (len(val_t) and len(test_t)):
+        unit = "base episodes" if dataset.meta.get("groups") is not None else "trajectories"
+        raise SplitError(f"too few {unit} for a 7:1:2 train/validation/test split "
+                         f"({len(train_t)}/{len(val_t)}/{len(test_t)}); collect at least 10")
 
     x_all = np.concatenate([dataset.obs, dataset.act], axis=1).astype(np.float32)
     y_all = dataset.labels(spec).astype(np.float32)

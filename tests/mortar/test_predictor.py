@@ -3,7 +3,8 @@ import pytest
 import torch
 
 from mortar_bench.io import InputFileError
-from mortar_bench.mortar import LabelBalanceError, TrainedPredictor, fit
+from mortar_bench.mortar import FitError, LabelBalanceError, TrainedPredictor, fit
+from mortar_bench.mortar.predictor import SplitError
 from mortar_bench.mortar.predictor import rq1_metrics, split_trajectories
 from tests.mortar.synthetic import synthetic_dataset
 
@@ -44,6 +45,18 @@ def test_one_class_labels_are_refused_with_advice():
         fit(ds)
     ds.scores["standard"] = -ds.scores["standard"]
     with pytest.raises(LabelBalanceError, match="lower the noise"):
+        fit(ds)
+
+
+def test_too_few_trajectories_for_a_split_are_refused_with_advice():
+    """Five trajectories split 4/0/1: without validation pairs early stopping has nothing to
+    keep, so ``fit`` says so (one error class with the label check, which the CLI and cells catch)."""
+    ds = synthetic_dataset(trajectories=5, length=3)
+    with pytest.raises(SplitError, match=r"too few trajectories for a 7:1:2 .* \(4/0/1\); collect at least 10"):
+        fit(ds)
+    assert issubclass(SplitError, FitError) and issubclass(LabelBalanceError, FitError)
+    ds.meta["groups"] = [0, 0, 1, 1, 2]  # a counterfactual dataset: base episodes are what is split
+    with pytest.raises(SplitError, match="too few base episodes"):
         fit(ds)
 
 
