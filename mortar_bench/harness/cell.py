@@ -380,11 +380,12 @@ def validation_seeds(seed: int, episodes: int) -> list[int]:
     return [VALIDATION_SEED_OFFSET + seed * SEED_STRIDE + i for i in range(episodes)]
 
 
-def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, method: str, candidates: tuple[dict, ...],
-                   job_for, model: dict[str, str], cache: Cache, jobs: int, progress: bool) -> dict[str, Any]:
-    """The settings of ``method`` (its artefact, ``job_for(candidate)`` evaluates it) with the
-    highest success on validation seeds (never the evaluation seeds), the first candidate
-    winning ties: mortar+'s ε and iteration count, mortar-cf+'s repair or not. ``model``
+def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str, method: str,
+                   candidates: tuple[dict, ...], job_for, model: dict[str, str], cache: Cache, jobs: int,
+                   progress: bool) -> dict[str, Any]:
+    """The Artefacts field ``kind`` of ``method`` (``job_for(candidate)`` evaluates it): the
+    candidate with the highest success on validation seeds (never the evaluation seeds), the
+    first winning ties: mortar+'s ε and iteration count, mortar-cf+'s repair or not. ``model``
     names the fitted file the candidates repair with, for the cache key."""
     seeds = validation_seeds(config.seed, profile.validation)
 
@@ -398,7 +399,6 @@ def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, method: s
         return {"chosen": {"epsilon": best["epsilon"], "iterations": best["iterations"]}, "validation": tried,
                 "seeds": [seeds[0], len(seeds)]}
 
-    kind = "bim_settings" if method == "mortar+" else "cf_settings"
     return cache.get_json(kind, {**model, "fault": fault.label(), "seeds": [seeds[0], len(seeds)],
                                  "candidates": candidates}, make)
 
@@ -502,13 +502,17 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     seeds = eval_seeds(config.seed, profile.episodes)
     tuned = gate = None
     if "bim_settings" in needs:
-        tuned = tuned_settings(config, profile, fault, "mortar+", BIM_CANDIDATES, lambda candidate: _Evaluation(
-            config.backend, config.task, config.policy, fault, str(predictor_path), None, tuple(sorted(candidate.items()))),
+        tuned = tuned_settings(
+            config, profile, fault, "bim_settings", "mortar+", BIM_CANDIDATES,
+            lambda c: _Evaluation(config.backend, config.task, config.policy, fault, str(predictor_path), None,
+                                  tuple(sorted(c.items()))),
             {"predictor": predictor_path.name}, cache, jobs, progress)
     if "cf_settings" in needs:
-        gate = tuned_settings(config, profile, fault, "mortar-cf+", CF_CANDIDATES, lambda candidate: _Evaluation(
-            config.backend, config.task, config.policy, fault, None, None, None, str(branch_path),
-            tuple(sorted(candidate.items()))), {"branch_predictor": branch_path.name}, cache, jobs, progress)
+        gate = tuned_settings(
+            config, profile, fault, "cf_settings", "mortar-cf+", CF_CANDIDATES,
+            lambda c: _Evaluation(config.backend, config.task, config.policy, fault, None, None, None, str(branch_path),
+                                  tuple(sorted(c.items()))),
+            {"branch_predictor": branch_path.name}, cache, jobs, progress)
     job = _Evaluation(config.backend, config.task, config.policy, fault,
                       str(predictor_path) if predictor_path else None, str(layer_path) if layer_path else None,
                       tuple(sorted(tuned["chosen"].items())) if tuned else None,
