@@ -433,18 +433,28 @@ def _desc(config: CellConfig) -> str:
     return f"{config.task}@{config.backend} {config.policy} {config.spec}"
 
 
+def needs_noisy_data(config: CellConfig) -> bool:
+    """Whether the cell needs the noise search and the noisy dataset: for the predictor or
+    the safety layer fitted on it, or for a fault whose σ defaults to the dataset's. A cell
+    of ``none`` and mortar-cf under fault ``none`` needs neither."""
+    return bool(artefacts_needed(config.methods) & {"predictor", "safety_layer"}) or Fault.parse(config.fault).unset()
+
+
 def prepare(config: CellConfig, cache: Cache, stage: str, jobs: int = 1, progress: bool = False) -> None:
     """Make what many cells share ahead of them, so parallel cells do not make it twice:
     ``noise`` (per policy), then ``data`` (its dataset and original episodes per seed and
     fault). A failure here is left for the cell itself to record."""
     profile = get_profile(config.profile)
     try:
-        noise = noise_level(config, profile, cache, jobs, progress)
+        fault = Fault.parse(config.fault)
+        if needs_noisy_data(config):
+            noise = noise_level(config, profile, cache, jobs, progress)
+            fault = fault.with_defaults(sigma=float(noise["sigma"]))
+            if stage == "data":
+                dataset_for(config, profile, float(noise["sigma"]), cache, jobs, progress)
         if stage == "data":
-            dataset_for(config, profile, float(noise["sigma"]), cache, jobs, progress)
             if "branch_predictor" in artefacts_needed(config.methods):
                 branches_for(config, profile, cache, jobs, progress)
-            fault = Fault.parse(config.fault).with_defaults(sigma=float(noise["sigma"]))
             original_episodes(config, profile, fault, cache, jobs, progress)
     except CellError:
         pass
@@ -485,10 +495,21 @@ def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipel
 
 def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress: bool, start: float,
          earlier: dict[str, Any] | None = None) -> CellResult:
-    noise = noise_level(config, profile, cache, jobs, progress)
-    sigma = float(noise["sigma"])
-    dataset, dataset_path = dataset_for(config, profile, sigma, cache, jobs, progress)
     needs = artefacts_needed(config.methods)
+    fault = Fault.parse(config.fault)
+    seeds = eval_seeds(config.seed, profile.episodes)
+    pipeline: dict[str, Any] = {"policy_id": _policy_fields(config)["policy_id"], "eval_seeds": [seeds[0], seeds[-1]]}
+    dataset = dataset_path = None
+    if needs_noisy_data(config):
+        noise = noise_level(config, profile, cache, jobs, progress)
+        sigma = float(noise["sigma"])
+        dataset, dataset_path = dataset_for(config, profile, sigma, cache, jobs, progress)
+        fault = fault.with_defaults(sigma=sigma)
+        pipeline.update({
+            "sigma": sigma, "noise_search": noise.get("search", []), "dataset": dataset_path.name,
+            "dataset_trajectories": dataset.n_trajectories,
+            "dataset_dropped_sim_errors": dataset.meta.get("dropped_sim_errors", 0),
+            "dataset_success_rate": float(np.mean(dataset.scores[config.spec] > 0))})
     predictor = predictor_path = layer = layer_path = branch_predictor = branch_path = branches = None
     if "predictor" in needs:
         predictor, predictor_path = predictor_for(config, profile, dataset, dataset_path, cache, progress)
@@ -498,8 +519,6 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
                                                       "branch predictor")
     if "safety_layer" in needs:
         layer, layer_path = safety_layer_for(config, profile, dataset, dataset_path, cache)
-    fault = Fault.parse(config.fault).with_defaults(sigma=sigma)
-    seeds = eval_seeds(config.seed, profile.episodes)
     tuned = gate = None
     if "bim_settings" in needs:
         tuned = tuned_settings(
@@ -518,12 +537,6 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
                       tuple(sorted(tuned["chosen"].items())) if tuned else None,
                       str(branch_path) if branch_path else None, tuple(sorted(gate["chosen"].items())) if gate else None)
     original = original_episodes(config, profile, fault, cache, jobs, progress)
-    pipeline: dict[str, Any] = {
-        "sigma": sigma, "noise_search": noise.get("search", []), "dataset": dataset_path.name,
-        "dataset_trajectories": dataset.n_trajectories, "dataset_dropped_sim_errors": dataset.meta.get("dropped_sim_errors", 0),
-        "dataset_success_rate": float(np.mean(dataset.scores[config.spec] > 0)),
-        "policy_id": dataset.meta.get("policy_id"), "eval_seeds": [seeds[0], seeds[-1]],
-    }
     if predictor is not None:
         pipeline["predictor"] = _model_summary(predictor, predictor_path)
     if branch_predictor is not None:

@@ -194,6 +194,10 @@ class Fault:
         params = {k: (values.get(k, v) if np.isnan(v) else v) for k, v in self.params}
         return Fault(self.name, tuple(sorted(params.items())))
 
+    def unset(self) -> bool:
+        """Whether a parameter still waits for its value from the harness (action-noise's σ)."""
+        return any(np.isnan(v) for _, v in self.params)
+
     def label(self) -> str:
         return self.name + (":" + ",".join(f"{k}={v:g}" for k, v in self.params) if self.params else "")
 
@@ -202,7 +206,6 @@ class Fault:
         kind = self.kind
         if kind.build is None or kind.side != side:
             return env
-        params = dict(self.params)
-        if any(np.isnan(v) for v in params.values()):
+        if self.unset():
             raise ValueError(f"fault {self.label()} has unset parameters")
-        return kind.build(env, **params)
+        return kind.build(env, **dict(self.params))

@@ -239,3 +239,26 @@ def test_mortar_cf_fits_on_branches_of_the_policys_own_episodes_and_extends_a_fi
     assert len(set(data.meta["groups"])) == TINY.branch_episodes < branch["dataset_trajectories"] == data.n_trajectories
     assert data.meta["branches"] == {"points": 4, "actions": 4, "hold_s": 0.25} and data.meta["sigma"] == 1.0
     assert 0 < branch["branch_labels"]["branches"] and result.methods["mortar-cf"]["repair_rate"] > 0
+
+
+@pytest.mark.parametrize("fault", ["none", "action-noise"])
+def test_a_cell_without_the_noisy_models_searches_no_noise_unless_its_fault_needs_the_sigma(cells, cache_dir,
+                                                                                             monkeypatch, fault):
+    """mortar-cf fits on branches of the policy's own episodes: under fault none its cell makes
+    neither the noise search nor the noisy dataset; action-noise still takes its σ from them."""
+    from mortar_bench.harness import cell as cell_module
+
+    called = []
+    for name in ("noise_level", "dataset_for"):
+        real = getattr(cell_module, name)
+        monkeypatch.setattr(cell_module, name, lambda *a, _real=real, _name=name, **k: called.append(_name) or _real(*a, **k))
+    config = CellConfig("mujoco", "point_reach", "scripted", "strict", fault=fault, methods=("none", "mortar-cf"),
+                        profile="smoke")
+    result = run_cell(config, Cache(cache_dir))
+    assert result.status == "done" and list(result.methods) == ["none", "mortar-cf"]
+    if fault == "none":
+        assert called == [] and "sigma" not in result.pipeline and "dataset" not in result.pipeline
+    else:
+        assert called == ["noise_level", "dataset_for"]
+        assert result.fault.params == (("correlation", 0.25), ("sigma", result.pipeline["sigma"]))
+    assert result.pipeline["policy_id"] and "branch_predictor" in result.pipeline
