@@ -29,7 +29,8 @@ class Artefacts:
     validation seeds (``{"epsilon": ..., "iterations": ...}``, for ``mortar+``), and the
     predictor fitted on counterfactual branches of the policy's own episodes (for
     ``mortar-cf``, :mod:`mortar_bench.mortar.branches`) with the choice, on validation seeds,
-    whether to use it at all (``cf_settings``, for ``mortar-cf+``). ``alpha`` is
+    whether to use it at all (``cf_settings``, for ``mortar-cf+``), and the repairer chosen
+    on validation seeds among :data:`SELECTABLE` (``select_settings``, for ``mortar-select``). ``alpha`` is
     the patch scale α every predictor-based repairer applies (paper §3.3), so that a study of
     α (``repair-eval --alpha``) goes through the same factories as the harness."""
 
@@ -38,6 +39,7 @@ class Artefacts:
     bim_settings: dict[str, Any] | None = None
     branch_predictor: FastPredictor | None = None
     cf_settings: dict[str, Any] | None = None
+    select_settings: dict[str, Any] | None = None
     alpha: float = ALPHA
 
     def need(self, what: str, method: str) -> Any:
@@ -92,6 +94,20 @@ def _carried(what: str, method: str, settings: str | None = None) -> Factory:
     return build
 
 
+#: what mortar-select chooses among, not repairing first (so it wins ties): the paper's
+#: MORTAR on the noisy-data predictor and mortar-cf on the counterfactual one
+SELECTABLE = ("none", "mortar", "mortar-cf")
+
+
+def _selected(artefacts: Artefacts) -> Repairer:
+    """mortar-select: one cell's validation seeds pick the repairer, so the choice between
+    the two predictors (and not repairing) is made per cell and never on evaluation seeds."""
+    chosen = artefacts.need("select_settings", "mortar-select")["method"]
+    if chosen not in SELECTABLE:
+        raise ValueError(f"mortar-select chooses among {', '.join(SELECTABLE)}, not {chosen!r}")
+    return make_repairer(chosen, artefacts)
+
+
 def _safeexp(artefacts: Artefacts) -> Repairer:
     return artefacts.need("safety_layer", "safeexp")
 
@@ -134,6 +150,9 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("mortar-cf+", _carried("branch_predictor", "mortar-cf+", "cf_settings"),
                   "mortar-cf where the cell's validation seeds say it does better than not repairing, the original "
                   "action elsewhere (mortar+'s rule)", needs=("branch_predictor", "cf_settings")),
+    RepairerEntry("mortar-select", _selected,
+                  "whichever of not repairing, MORTAR and mortar-cf does best on the cell's validation seeds "
+                  "(not repairing wins ties)", needs=("predictor", "branch_predictor", "select_settings")),
     RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham"), alpha=artefacts.alpha),
                   "control: MORTAR's monitor and step budget with random step signs instead of ∇ₐM's",
                   needs=("predictor",)),

@@ -30,6 +30,7 @@ CODE_OF: dict[str, tuple[str, ...]] = {
     "episodes": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
     "bim_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
     "cf_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
+    "select_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
 }
 
 

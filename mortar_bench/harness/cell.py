@@ -25,7 +25,7 @@ from mortar_bench.harness.profiles import Profile, get_profile
 from mortar_bench.harness.stats import mcnemar, wilson
 from mortar_bench.mortar.repair import PSI_THRES
 from mortar_bench.parallel import map_chunks
-from mortar_bench.repairers import artefacts_needed, repairer_entries
+from mortar_bench.repairers import SELECTABLE, artefacts_needed, repairer_entries
 
 #: seeds: a pipeline seed's dataset, then evaluation, apart from each other and from the
 #: noise search's pilot seeds (1,000,000 + i); seed s uses [s·10⁷, s·10⁷ + 10⁶)
@@ -42,6 +42,11 @@ BIM_CANDIDATES = ({"epsilon": 0.1, "iterations": 3}, {"epsilon": 0.1, "iteration
 #: mortar-cf+'s candidates: mortar-cf as registered, or not repairing, chosen only when strictly
 #: better on the validation seeds (the same rule as mortar+'s)
 CF_CANDIDATES = ({"epsilon": 0.1, "iterations": 3}, {"epsilon": 0.0, "iterations": 0})
+#: mortar-select's candidates (repairers.SELECTABLE): not repairing first, so it wins ties
+SELECT_CANDIDATES = tuple({"method": m} for m in SELECTABLE)
+#: each setting tuned on validation seeds: its repairer and candidates
+TUNED = {"bim_settings": ("mortar+", BIM_CANDIDATES), "cf_settings": ("mortar-cf+", CF_CANDIDATES),
+         "select_settings": ("mortar-select", SELECT_CANDIDATES)}
 CHUNK = 10  # episodes per worker task
 NOISE_BAND = (0.4, 0.8)  # noisy success the dataset aims at (paper Table 3)
 #: quantiles of the per-step times kept in a result, for distribution plots
@@ -217,6 +222,7 @@ class _Evaluation:
     bim_settings: tuple[tuple[str, Any], ...] | None = None
     branch_predictor: str | None = None
     cf_settings: tuple[tuple[str, Any], ...] | None = None
+    select_settings: tuple[tuple[str, Any], ...] | None = None
 
     def _repairer(self, method: str, loaded: dict[str, Any]):
         from mortar_bench.baselines.safeexp import SafetyLayer
@@ -229,7 +235,8 @@ class _Evaluation:
                 safety_layer=SafetyLayer.load(self.safety_layer) if self.safety_layer else None,
                 bim_settings=dict(self.bim_settings) if self.bim_settings else None,
                 branch_predictor=TrainedPredictor.load(self.branch_predictor).fast() if self.branch_predictor else None,
-                cf_settings=dict(self.cf_settings) if self.cf_settings else None)
+                cf_settings=dict(self.cf_settings) if self.cf_settings else None,
+                select_settings=dict(self.select_settings) if self.select_settings else None)
         return make_repairer(method, loaded["artefacts"])
 
     def __call__(self, items: tuple[tuple[str, int], ...]) -> list[dict[str, Any]]:
@@ -385,7 +392,8 @@ def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str
                    progress: bool) -> dict[str, Any]:
     """The Artefacts field ``kind`` of ``method`` (``job_for(candidate)`` evaluates it): the
     candidate with the highest success on validation seeds (never the evaluation seeds), the
-    first winning ties: mortar+'s ε and iteration count, mortar-cf+'s repair or not. ``model``
+    first winning ties: mortar+'s ε and iteration count, mortar-cf+'s repair or not,
+    mortar-select's repairer. ``model``
     names the fitted file the candidates repair with, for the cache key."""
     seeds = validation_seeds(config.seed, profile.validation)
 
@@ -395,8 +403,8 @@ def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str
             rows = _evaluate(job_for(candidate), [(method, s) for s in seeds], jobs, progress,
                              f"{_desc(config)} validate {method} {candidate}")
             tried.append({**candidate, "success_rate": float(np.mean([r["robustness"][config.spec] > 0 for r in rows]))})
-        best = max(tried, key=lambda t: t["success_rate"])  # max keeps the first of equals: the paper's
-        return {"chosen": {"epsilon": best["epsilon"], "iterations": best["iterations"]}, "validation": tried,
+        best = max(tried, key=lambda t: t["success_rate"])  # max keeps the first of equals
+        return {"chosen": {k: best[k] for k in candidates[0]}, "validation": tried,
                 "seeds": [seeds[0], len(seeds)]}
 
     return cache.get_json(kind, {**model, "fault": fault.label(), "seeds": [seeds[0], len(seeds)],
@@ -484,7 +492,7 @@ def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipel
                 return {}
     stale: set[str] = set()
     entries = repairer_entries()
-    for kind in ("bim_settings", "cf_settings"):
+    for kind in TUNED:
         new, old = pipeline.get(kind), earlier["pipeline"].get(kind)
         if new and old and new["chosen"] != old["chosen"]:
             stale |= {m for m in earlier["methods"] if m in entries and kind in entries[m].needs}
@@ -519,23 +527,21 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
                                                       "branch predictor")
     if "safety_layer" in needs:
         layer, layer_path = safety_layer_for(config, profile, dataset, dataset_path, cache)
-    tuned = gate = None
-    if "bim_settings" in needs:
-        tuned = tuned_settings(
-            config, profile, fault, "bim_settings", "mortar+", BIM_CANDIDATES,
-            lambda c: _Evaluation(config.backend, config.task, config.policy, fault, str(predictor_path), None,
-                                  tuple(sorted(c.items()))),
-            {"predictor": predictor_path.name}, cache, jobs, progress)
-    if "cf_settings" in needs:
-        gate = tuned_settings(
-            config, profile, fault, "cf_settings", "mortar-cf+", CF_CANDIDATES,
-            lambda c: _Evaluation(config.backend, config.task, config.policy, fault, None, None, None, str(branch_path),
-                                  tuple(sorted(c.items()))),
-            {"branch_predictor": branch_path.name}, cache, jobs, progress)
-    job = _Evaluation(config.backend, config.task, config.policy, fault,
-                      str(predictor_path) if predictor_path else None, str(layer_path) if layer_path else None,
-                      tuple(sorted(tuned["chosen"].items())) if tuned else None,
-                      str(branch_path) if branch_path else None, tuple(sorted(gate["chosen"].items())) if gate else None)
+    paths = {"predictor": str(predictor_path) if predictor_path else None,
+             "safety_layer": str(layer_path) if layer_path else None,
+             "branch_predictor": str(branch_path) if branch_path else None}
+    models = {"predictor": predictor_path, "branch_predictor": branch_path}
+    settings: dict[str, dict[str, Any]] = {}
+    for kind, (method, candidates) in TUNED.items():
+        if kind in needs:
+            used = {m: models[m].name for m in repairer_entries()[method].needs if m in models}
+            settings[kind] = tuned_settings(
+                config, profile, fault, kind, method, candidates,
+                lambda c, kind=kind: _Evaluation(config.backend, config.task, config.policy, fault,
+                                                 **paths, **{kind: tuple(sorted(c.items()))}),
+                used, cache, jobs, progress)
+    job = _Evaluation(config.backend, config.task, config.policy, fault, **paths,
+                      **{kind: tuple(sorted(t["chosen"].items())) for kind, t in settings.items()})
     original = original_episodes(config, profile, fault, cache, jobs, progress)
     if predictor is not None:
         pipeline["predictor"] = _model_summary(predictor, predictor_path)
@@ -545,10 +551,7 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
                                         "dataset_trajectories": branches.n_trajectories,
                                         "dataset_pairs": int(len(branches.obs)),
                                         "branch_labels": branches.meta["branch_labels"][config.spec]}
-    if tuned is not None:
-        pipeline["bim_settings"] = tuned
-    if gate is not None:
-        pipeline["cf_settings"] = gate
+    pipeline.update(settings)
     if layer is not None:
         pipeline["safety_layer"] = {"file": layer_path.name, **{k: layer.meta[k] for k in (
             "constraints", "test_r2_next_constraint", "test_r2_constraint_change")}}

@@ -48,15 +48,17 @@ def covers(data: dict[str, Any] | None, config: CellConfig) -> bool:
 
 
 def _tuned_elsewhere(data: dict[str, Any], config: CellConfig) -> bool:
-    """mortar+'s stored settings were chosen among other candidates than BIM_CANDIDATES: the
-    cell is extended, which tunes again and re-runs what the new choice changes."""
-    from mortar_bench.harness.cell import BIM_CANDIDATES
+    """A method's stored settings were chosen among other candidates than today's (cell.TUNED):
+    the cell is extended, which tunes again and re-runs what the new choice changes."""
+    from mortar_bench.harness.cell import TUNED
     from mortar_bench.repairers import artefacts_needed
 
-    if "bim_settings" not in artefacts_needed([m for m in config.methods if m != "none"]):
-        return False
-    tried = data["pipeline"].get("bim_settings", {}).get("validation", [])
-    return [{k: t[k] for k in ("epsilon", "iterations")} for t in tried] != list(BIM_CANDIDATES)
+    needs = artefacts_needed([m for m in config.methods if m != "none"])
+    for kind, (_, candidates) in TUNED.items():
+        tried = data["pipeline"].get(kind, {}).get("validation", [])
+        if kind in needs and [{k: t[k] for k in candidates[0]} for t in tried] != list(candidates):
+            return True
+    return False
 
 
 def finished(folder: str | Path, config: CellConfig) -> dict[str, Any] | None:

@@ -12,7 +12,8 @@ from mortar_bench.harness.stats import mcnemar, wilson
 
 LABELS = {"none": "Ori", "safeexp": "SafeExp", "mortar": "MORTAR", "nm3": "NM(3)", "nm100": "NM(100)",
           "co3": "CO(3)", "co100": "CO(100)", "mortar+": "MORTAR+", "mortar-carry": "MORTAR-carry",
-          "mortar-cf": "MORTAR-CF", "mortar-cf+": "MORTAR-CF+", "sham": "sham"}
+          "mortar-cf": "MORTAR-CF", "mortar-cf+": "MORTAR-CF+", "mortar-select": "MORTAR-select",
+          "sham": "sham"}
 POLICY_LABELS = {"zoo:ppo": "PPO", "zoo:trpo": "TRPO", "scripted": "scripted"}
 #: the paper's success rates (Isaac Sim): Table 4 (RQ2: Ori, SafeExp, MORTAR) and Table 6
 #: (RQ3: NM(3), NM(100), CO(3), CO(100)), per (task, policy, spec)

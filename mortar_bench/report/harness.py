@@ -310,10 +310,12 @@ def write_report(folder: Path, out: Path) -> list[Path]:
          "A diagnostic beside a null result is a lead, not a cause. Diagnostics are means over the row's seeds."),
         "### Aggregates", aggregates(baseline, rq2) if baseline else "–\n",
     ]
-    variants = _methods_present(cells, ("none", "mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "sham"))
+    variants = _methods_present(cells, ("none", "mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+",
+                                        "mortar-select", "sham"))
     if len(variants) > 2:
         sections += ["## MORTAR variants and the sham control",
-                     comparison_table(baseline, variants, paper=False, rows_with=("mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "sham")),
+                     comparison_table(baseline, variants, paper=False, rows_with=("mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select",
+                                                                           "sham")),
                      "`mortar+` takes ε and the iteration count chosen per cell on validation seeds (disjoint from the "
                      "evaluation seeds) among (0.1, 3), (0.1, 10), (0.3, 3), (0.3, 10), the paper's first, and not repairing "
                      "at all, chosen only when strictly better than every setting; the choices "
@@ -322,7 +324,9 @@ def write_report(folder: Path, out: Path) -> list[Path]:
                      "assumed). `mortar-cf` carries its patch the same way but takes M from counterfactual data: "
                      "the policy's own episodes, branched at saved states into a perturbed action for 0.25 s and "
                      "then the policy (`pipeline.branch_predictor`); `mortar-cf+` is mortar-cf where the validation seeds say it "
-                     "beats not repairing, by mortar+'s rule (`pipeline.cf_settings`). `sham` flags "
+                     "beats not repairing, by mortar+'s rule (`pipeline.cf_settings`). `mortar-select` is whichever of not "
+                     "repairing, MORTAR and mortar-cf does best on the validation seeds, not repairing winning ties "
+                     "(`pipeline.select_settings`). `sham` flags "
                      "the same steps as MORTAR and spends the same step budget in random directions: where MORTAR "
                      "does no better than the sham, its effect is that of perturbing the flagged steps, not of ∇ₐM."]
     if any("branch_predictor" in c.get("pipeline", {}) for c in cells):

@@ -241,6 +241,27 @@ def test_mortar_cf_fits_on_branches_of_the_policys_own_episodes_and_extends_a_fi
     assert 0 < branch["branch_labels"]["branches"] and result.methods["mortar-cf"]["repair_rate"] > 0
 
 
+def test_mortar_select_runs_the_repairer_its_validation_seeds_chose(cells, cache_dir, monkeypatch):
+    from mortar_bench.harness.cell import SELECT_CANDIDATES, VALIDATION_SEED_OFFSET
+
+    stored = cells[0][1][2]
+    items = _evaluated(monkeypatch)
+    config = CellConfig("mujoco", "point_reach", "scripted", "strict",
+                        methods=("none", "mortar", "mortar-cf", "mortar-select"), profile="smoke")
+    result = run_cell(config, Cache(cache_dir), earlier=stored)
+    assert result.status == "done"
+    select = result.pipeline["select_settings"]
+    assert [t["method"] for t in select["validation"]] == ["none", "mortar", "mortar-cf"] == \
+        [c["method"] for c in SELECT_CANDIDATES]
+    validation = [s for m, s in items if m == "mortar-select"]
+    assert len(validation) == 3 * TINY.validation + TINY.episodes
+    assert sum(s >= VALIDATION_SEED_OFFSET for s in validation) == 3 * TINY.validation
+    best = max(t["success_rate"] for t in select["validation"])
+    assert select["chosen"]["method"] == next(t["method"] for t in select["validation"] if t["success_rate"] == best)
+    twin = select["chosen"]["method"]
+    assert result.methods["mortar-select"]["robustness"] == result.methods[twin]["robustness"]
+
+
 @pytest.mark.parametrize("fault", ["none", "action-noise"])
 def test_a_cell_without_the_noisy_models_searches_no_noise_unless_its_fault_needs_the_sigma(cells, cache_dir,
                                                                                              monkeypatch, fault):

@@ -17,7 +17,8 @@ from tests.mortar.synthetic import synthetic_dataset
 TASK = TASKS["point_reach"]  # the safety layer needs a task; the synthetic predictor takes its sizes
 OBS_DIM = TASK.obs_dim
 NAMES = list(repairer_entries())
-MONITORED = {"mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "nm3", "nm100", "co3", "co100"}
+MONITORED = {"mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "nm3", "nm100", "co3",
+             "co100"}
 OPTIMISERS = {"nm3", "nm100", "co3", "co100"}
 INFO_KEYS = {"repaired", "psi_before", "psi_after", "model_evals", "seconds"}
 
@@ -41,7 +42,7 @@ def artefacts():
         p.meta["task"] = TASK.name  # they stand in for point_reach predictors (mortar-carry reads the task's dt)
     return Artefacts(predictor=predictor, safety_layer=random_safety_layer(),
                      bim_settings={"epsilon": 0.3, "iterations": 10}, branch_predictor=branch_predictor,
-                     cf_settings={"epsilon": 0.1, "iterations": 3})
+                     cf_settings={"epsilon": 0.1, "iterations": 3}, select_settings={"method": "mortar-cf"})
 
 
 def bounds(name, artefacts):
@@ -165,6 +166,18 @@ def test_mortar_cf_repairs_with_the_counterfactual_predictor_alone(artefacts):
     assert gated.predictor is artefacts.branch_predictor and (gated.epsilon, gated.iterations) == (0.1, 3)
     declined = make_repairer("mortar-cf+", dataclasses.replace(artefacts, cf_settings={"epsilon": 0.0, "iterations": 0}))
     assert isinstance(declined, NoRepair)
+
+
+def test_mortar_select_is_the_repairer_its_validation_chose(artefacts):
+    for chosen, predictor in (("mortar", artefacts.predictor), ("mortar-cf", artefacts.branch_predictor)):
+        picked = make_repairer("mortar-select", dataclasses.replace(artefacts, select_settings={"method": chosen}))
+        assert type(picked) is type(make_repairer(chosen, artefacts)) and picked.predictor is predictor
+    assert isinstance(make_repairer("mortar-select", dataclasses.replace(artefacts, select_settings={"method": "none"})),
+                      NoRepair)
+    with pytest.raises(ValueError, match="mortar-select chooses among none, mortar, mortar-cf, not 'sham'"):
+        make_repairer("mortar-select", dataclasses.replace(artefacts, select_settings={"method": "sham"}))
+    with pytest.raises(ValueError, match="'mortar-select' needs a fitted select settings"):
+        make_repairer("mortar-select", dataclasses.replace(artefacts, select_settings=None))
 
 
 def test_unknown_names_list_the_choices(artefacts):
