@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from mortar_bench.harness.results import read_cells, write_csv
-from mortar_bench.harness.stats import aggregate, probability_of_improvement
+from mortar_bench.harness.stats import aggregate, mcnemar, probability_of_improvement
 from mortar_bench.io import write_atomic
 from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, fault_label, method_summary,
                                        pooled, timing_table)
@@ -180,6 +180,52 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the variants the weak-cell table sets beside MORTAR, cell by cell
+WEAK_VARIANTS = ("mortar+", "mortar-cf", "mortar-cf+", "mortar-select")
+WEAK_BELOW = 0.95  # Ori's success under which a cell counts as one where repair has room
+
+
+def weak_cells_table(cells: list[dict]) -> str:
+    """Every cell with Ori below WEAK_BELOW that carries a variant, one row per pipeline seed:
+    the variants' targets are per cell (a gain significant on the cell's own paired
+    episodes), which pooling seeds would hide."""
+    methods = ["none", "mortar", *_methods_present(cells, WEAK_VARIANTS)]
+    weak = sorted((c for c in cells if c["status"] == "done" and c["methods"]["none"]["success_rate"] < WEAK_BELOW
+                   and any(m in c["methods"] for m in WEAK_VARIANTS)), key=lambda c: c["cell_id"])
+    header = ["backend", "task", "policy", "spec", "fault", "seed", *(LABELS.get(m, m) for m in methods)]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    counts = {m: {"cells": 0, "gains": 0, "losses": 0} for m in methods[1:]}
+    for c in weak:
+        row = [c["config"]["backend"], c["config"]["task"], POLICY_LABELS.get(c["config"]["policy"], c["config"]["policy"]),
+               c["config"]["spec"], fault_label(c), str(c["config"]["seed"])]
+        for m in methods:
+            if m not in c["methods"]:
+                row.append("–")
+                continue
+            result = c["methods"][m]
+            mark = ""
+            if m != "none":
+                test = mcnemar(np.array(c["methods"]["none"]["robustness"]) > 0, np.array(result["robustness"]) > 0)
+                significant = test["p_value"] < 0.05
+                mark = (" (+)" if test["gained"] > test["lost"] else " (−)") if significant else ""
+                counts[m]["cells"] += 1
+                counts[m]["gains"] += significant and test["gained"] > test["lost"]
+                counts[m]["losses"] += significant and test["gained"] < test["lost"]
+            row.append(f"{result['success_rate']:.2f}{mark}")
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    both = [c for c in weak if all(m in c["methods"] for m in methods)]
+    for m, n in counts.items():
+        lines.append(f"- {LABELS.get(m, m)}: on {n['cells']} of these cells, a significant gain on {n['gains']}, "
+                     f"a significant loss on {n['losses']}.")
+    if both:
+        means = ", ".join(f"{LABELS.get(m, m)} {np.mean([c['methods'][m]['success_rate'] for c in both]):.3f}"
+                          for m in methods)
+        lines.append(f"- Mean success over the {len(both)} cells that carry every column: {means}.")
+    return "\n".join(lines) + "\n\n" + (f"(+/−: significant against Ori on the cell's own episodes, exact McNemar, "
+                                        f"95 %.) A cell is listed when Ori's success on it is below {WEAK_BELOW}.\n")
+
+
 def targets(groups: dict[tuple, dict]) -> str:
     """The harness's targets, checked on the rows at hand, without the fault scenarios' tuning."""
     standard = [(k, g) for k, g in groups.items() if k[3] == "standard" and "mortar" in g["methods"]]
@@ -329,6 +375,8 @@ def write_report(folder: Path, out: Path) -> list[Path]:
                      "(`pipeline.select_settings`). `sham` flags "
                      "the same steps as MORTAR and spends the same step budget in random directions: where MORTAR "
                      "does no better than the sham, its effect is that of perturbing the flagged steps, not of ∇ₐM."]
+    if any(m in c["methods"] for c in cells for m in WEAK_VARIANTS):
+        sections += ["### The variants cell by cell where Ori is below 0.95", weak_cells_table(cells)]
     if any("branch_predictor" in c.get("pipeline", {}) for c in cells):
         sections += ["### RQ1 of mortar-cf's counterfactual predictors (test split)", branch_rq1_table(cells)]
     if len(rq3) > 2:
