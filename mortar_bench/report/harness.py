@@ -194,7 +194,7 @@ def weak_cells_table(cells: list[dict]) -> str:
                    and any(m in c["methods"] for m in WEAK_VARIANTS)), key=lambda c: c["cell_id"])
     header = ["backend", "task", "policy", "spec", "fault", "seed", *(LABELS.get(m, m) for m in methods)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    counts = {m: {"cells": 0, "gains": 0, "losses": 0} for m in methods[1:]}
+    counts = {m: {"cells": 0, "gains": 0, "losses": 0, "rate": [], "ori": []} for m in methods[1:]}
     for c in weak:
         row = [c["config"]["backend"], c["config"]["task"], POLICY_LABELS.get(c["config"]["policy"], c["config"]["policy"]),
                c["config"]["spec"], fault_label(c), str(c["config"]["seed"])]
@@ -209,15 +209,18 @@ def weak_cells_table(cells: list[dict]) -> str:
                 significant = test["p_value"] < 0.05
                 mark = (" (+)" if test["gained"] > test["lost"] else " (−)") if significant else ""
                 counts[m]["cells"] += 1
+                counts[m]["rate"].append(result["success_rate"])
+                counts[m]["ori"].append(c["methods"]["none"]["success_rate"])
                 counts[m]["gains"] += significant and test["gained"] > test["lost"]
                 counts[m]["losses"] += significant and test["gained"] < test["lost"]
             row.append(f"{result['success_rate']:.2f}{mark}")
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
     both = [c for c in weak if all(m in c["methods"] for m in methods)]
-    for m, n in counts.items():
+    for m, n in ((m, n) for m, n in counts.items() if n["cells"]):
         lines.append(f"- {LABELS.get(m, m)}: on {n['cells']} of these cells, a significant gain on {n['gains']}, "
-                     f"a significant loss on {n['losses']}.")
+                     f"a significant loss on {n['losses']}; mean success {np.mean(n['rate']):.3f} against Ori's "
+                     f"{np.mean(n['ori']):.3f} on the same cells.")
     if both:
         means = ", ".join(f"{LABELS.get(m, m)} {np.mean([c['methods'][m]['success_rate'] for c in both]):.3f}"
                           for m in methods)
