@@ -535,10 +535,12 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     for kind, (method, candidates) in TUNED.items():
         if kind in needs:
             used = {m: models[m].name for m in repairer_entries()[method].needs if m in models}
+            # the validation workers load only the models the method repairs with
+            own = {**dict.fromkeys(paths), **{m: paths[m] for m in used}}
             settings[kind] = tuned_settings(
                 config, profile, fault, kind, method, candidates,
-                lambda c, kind=kind: _Evaluation(config.backend, config.task, config.policy, fault,
-                                                 **paths, **{kind: tuple(sorted(c.items()))}),
+                lambda c, kind=kind, own=own: _Evaluation(config.backend, config.task, config.policy, fault,
+                                                          **own, **{kind: tuple(sorted(c.items()))}),
                 used, cache, jobs, progress)
     job = _Evaluation(config.backend, config.task, config.policy, fault, **paths,
                       **{kind: tuple(sorted(t["chosen"].items())) for kind, t in settings.items()})
