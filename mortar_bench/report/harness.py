@@ -195,7 +195,9 @@ def weak_cells_table(cells: list[dict]) -> str:
     header = ["backend", "task", "policy", "spec", "fault", "seed", *(LABELS.get(m, m) for m in methods)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     counts = {m: {"cells": 0, "gains": 0, "losses": 0, "rate": [], "ori": []} for m in methods[1:]}
+    gained_by_any = 0  # cells where at least one repairer's gain is significant
     for c in weak:
+        gained_here = False
         row = [c["config"]["backend"], c["config"]["task"], POLICY_LABELS.get(c["config"]["policy"], c["config"]["policy"]),
                c["config"]["spec"], fault_label(c), str(c["config"]["seed"])]
         for m in methods:
@@ -212,9 +214,11 @@ def weak_cells_table(cells: list[dict]) -> str:
                 counts[m]["rate"].append(result["success_rate"])
                 counts[m]["ori"].append(c["methods"]["none"]["success_rate"])
                 counts[m]["gains"] += significant and test["gained"] > test["lost"]
+                gained_here |= significant and test["gained"] > test["lost"]
                 counts[m]["losses"] += significant and test["gained"] < test["lost"]
             row.append(f"{result['success_rate']:.2f}{mark}")
         lines.append("| " + " | ".join(row) + " |")
+        gained_by_any += gained_here
     lines.append("")
     both = [c for c in weak if all(m in c["methods"] for m in methods)]
     for m, n in ((m, n) for m, n in counts.items() if n["cells"]):
@@ -225,6 +229,10 @@ def weak_cells_table(cells: list[dict]) -> str:
         means = ", ".join(f"{LABELS.get(m, m)} {np.mean([c['methods'][m]['success_rate'] for c in both]):.3f}"
                           for m in methods)
         lines.append(f"- Mean success over the {len(both)} cells that carry every column: {means}.")
+    if weak:
+        lines.append(f"- The best repairer per cell, picked after seeing the cell's evaluation (not a method: a bound on "
+                     f"what any choice among these columns can reach): a significant gain on {gained_by_any} of "
+                     f"{len(weak)} cells.")
     return "\n".join(lines) + "\n\n" + (f"(+/−: significant against Ori on the cell's own episodes, exact McNemar, "
                                         f"95 %.) A cell is listed when Ori's success on it is below {WEAK_BELOW}.\n")
 

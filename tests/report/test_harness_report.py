@@ -137,6 +137,7 @@ def test_the_weak_cells_table_tests_each_variant_on_its_own_cell(tmp_path):
     folder.mkdir()
     for c in (cell("mujoco", "point_reach", "strict", 0, {"none": 14, "mortar": 16, "mortar-cf": 20, "mortar-select": 20}),
               cell("mujoco", "point_reach", "strict", 1, {"none": 14, "mortar": 8, "mortar-cf": 16}),
+              cell("mujoco", "point_reach", "strict", 2, {"none": 10, "mortar": 18, "mortar-cf": 10}),
               cell("mujoco", "point_reach", "standard", 0, {"none": 19, "mortar": 20, "mortar-cf": 20, "mortar+": 20})):
         (folder / f"{c['cell_id']}.json").write_text(json.dumps(c))
     assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
@@ -144,10 +145,13 @@ def test_the_weak_cells_table_tests_each_variant_on_its_own_cell(tmp_path):
     rows = [line for line in section.splitlines() if line.startswith("| mujoco")]
     # MORTAR+ ran on the listed cells' columns only where Ori is at 0.95: a column of dashes, no summary line
     assert rows == ["| mujoco | point_reach | PPO | strict | none | 0 | 0.70 | 0.80 | – | 1.00 (+) | 1.00 (+) |",
-                    "| mujoco | point_reach | PPO | strict | none | 1 | 0.70 | 0.40 (−) | – | 0.80 | – |"]
+                    "| mujoco | point_reach | PPO | strict | none | 1 | 0.70 | 0.40 (−) | – | 0.80 | – |",
+                    "| mujoco | point_reach | PPO | strict | none | 2 | 0.50 | 0.90 (+) | – | 0.50 | – |"]
     assert "MORTAR+: on" not in section
-    assert ("- MORTAR-CF: on 2 of these cells, a significant gain on 1, a significant loss on 0; mean success 0.900 "
-            "against Ori's 0.700 on the same cells.") in section
-    assert "- MORTAR: on 2 of these cells, a significant gain on 0, a significant loss on 1; mean success 0.600" in section
+    assert ("- MORTAR-CF: on 3 of these cells, a significant gain on 1, a significant loss on 0; mean success 0.767 "
+            "against Ori's 0.633 on the same cells.") in section
+    assert "- MORTAR: on 3 of these cells, a significant gain on 1, a significant loss on 1; mean success 0.700" in section
+    # the bound counts a cell once whichever column gains on it (MORTAR-CF on s0, MORTAR on s2), never s1
+    assert "can reach): a significant gain on 2 of 3 cells." in section
     assert "- MORTAR-select: on 1 of these cells, a significant gain on 1, a significant loss on 0; mean success 1.000" in section
     assert "carry every column" not in section  # no listed cell carries MORTAR+
