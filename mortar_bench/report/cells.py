@@ -78,6 +78,12 @@ def fault_label(cell: dict[str, Any]) -> str:
     return f["name"] + "".join(f" {k}={v:g}" for k, v in sorted(f["params"].items()))
 
 
+def fault_name(label: str) -> str:
+    """The fault of a :func:`fault_label` without its parameters: the report gives each fault
+    one section, whose rows may differ in them (action-noise takes each policy's own σ)."""
+    return label.split(" ", 1)[0]
+
+
 def method_summary(slot: dict[str, Any]) -> dict[str, Any]:
     success = np.asarray(slot["success"], bool)
     low, high = wilson(int(success.sum()), success.size)

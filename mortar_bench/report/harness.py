@@ -10,8 +10,8 @@ import numpy as np
 from mortar_bench.harness.results import read_cells, write_csv
 from mortar_bench.harness.stats import aggregate, mcnemar, probability_of_improvement
 from mortar_bench.io import write_atomic
-from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, fault_label, method_summary,
-                                       pooled, timing_table)
+from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, fault_label, fault_name,
+                                       method_summary, pooled, timing_table)
 from mortar_bench.report.rq1 import DIAGNOSTIC_HEADER, DIAGNOSTIC_NOTE, DiagnosticSummary, diagnostic_columns
 
 RQ2_METHODS = ("none", "safeexp", "mortar")
@@ -151,6 +151,7 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
     header = ["backend", "task", "policy", "spec", "fault", "Ori", "MORTAR", "gained / lost (p)", "unsafe→safe",
               "repaired steps", "BIM step / spread", "repairs reaching ψ_thres", "reading"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    readings: list[str] = []
     for key in sorted(groups):
         group = groups[key]
         if "mortar" not in group["methods"]:
@@ -177,6 +178,11 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
                                          f"+{mortar['gained']} −{mortar['lost']} ({mortar['p_value']:.2g})",
                                          f"{missed:.2f}", f"{mortar['repair_rate']:.1%}", f"{step:.3f}",
                                          f"{reach_mean:.2f}", reading]) + " |")
+        readings.append(reading)
+    unchanged = [r for r in readings if r not in ("gain", "loss")]
+    lines += ["", f"MORTAR against Ori: a significant gain on {readings.count('gain')} of {len(readings)} rows, a "
+                  f"significant loss on {readings.count('loss')}, no significant change on {len(unchanged)} "
+                  f"({unchanged.count('Ori at ceiling')} of them with Ori at 0.95 or more)."]
     return "\n".join(lines) + "\n"
 
 
@@ -341,7 +347,8 @@ def write_report(folder: Path, out: Path) -> list[Path]:
     rq2 = _methods_present(cells, RQ2_METHODS)
     rq3 = _methods_present(cells, RQ3_METHODS)
     baseline = {k: g for k, g in groups.items() if k[4] == "none"}
-    faults = sorted({k[4] for k in groups} - {"none"})
+    # one section per fault, whatever its parameters (action-noise takes each policy's own σ)
+    faults = sorted({fault_name(k[4]) for k in groups} - {"none"})
     profile_lines = [f"`{p.name}`: {p.trajectories} noisy trajectories, noise-search pilot {p.pilot}, "
                      f"{p.episodes} evaluation episodes per method, {p.branch_episodes} base episodes of counterfactual "
                      f"branches (mortar-cf)" for p in PROFILES.values()]
@@ -397,10 +404,13 @@ def write_report(folder: Path, out: Path) -> list[Path]:
     if len({k[0] for k in groups}) > 1:
         sections += ["## Across simulators", cross_backend_table(baseline, rq2)]
     for fault in faults:
-        rows = {k: g for k, g in groups.items() if k[4] == fault}
-        under_fault = [c for c in cells if c["status"] == "done" and fault_label(c) == fault]
+        rows = {k: g for k, g in groups.items() if fault_name(k[4]) == fault}
+        under_fault = [c for c in cells if c["status"] == "done" and fault_name(fault_label(c)) == fault]
         sections += [f"## Fault: {fault}",
                      comparison_table(rows, _methods_present(under_fault, RQ2_METHODS + RQ3_METHODS[2:]), paper=False)]
+        if any("mortar" in g["methods"] for g in rows.values()):
+            sections += [f"### Where MORTAR helps, and why, under {fault}", where_and_why(rows),
+                         f"### Aggregates under {fault}", aggregates(rows, _methods_present(under_fault, RQ2_METHODS))]
     if failed:
         sections += ["## Failed cells", "\n".join(f"- `{c['cell_id']}`: {c['reason']}" for c in failed) + "\n"]
     repairers = [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]

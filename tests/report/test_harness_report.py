@@ -73,6 +73,8 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
            if line.startswith("| mujoco") or line.startswith("| pybullet")}
     assert "+6 −0 (0.031)" in why["mujoco"] and why["mujoco"].endswith("| gain |")
     assert why["pybullet"].endswith("| no significant change; BIM step < 5 % of M's spread |")
+    assert ("MORTAR against Ori: a significant gain on 1 of 2 rows, a significant loss on 0, no significant change "
+            "on 1 (0 of them with Ori at 0.95 or more).") in report.split("### Where MORTAR helps")[1]
     for heading in ("## RQ1", "## RQ2", "### Per-step time", "### Aggregates", "## Across simulators",
                     "## MORTAR variants and the sham control", "## Fault: delay", "## Failed cells", "## Plots"):
         assert heading in report
@@ -88,6 +90,9 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     # a fault's table shows the methods its own cells carry (NM(3) ran only without a fault)
     delay = report.split("## Fault: delay")[1].split("\n## ")[0]
     assert "| MORTAR |" in delay and "NM(3)" not in delay and "NM(3)" in report.split("## RQ3")[1]
+    # under the fault, MORTAR read row by row too: +4 −0 on 20 episodes is not significant
+    assert "### Where MORTAR helps, and why, under delay" in delay and "### Aggregates under delay" in delay
+    assert "a significant gain on 0 of 1 rows, a significant loss on 0, no significant change on 1" in delay
     # a method added to a finished cell later is listed under the code that made it
     assert "`abcdefabcdef` (1 cells: pybullet peg_in_hole)" in report
     assert "`feedfacecafe` (1 cells: pybullet peg_in_hole (sham))" in report
@@ -155,3 +160,20 @@ def test_the_weak_cells_table_tests_each_variant_on_its_own_cell(tmp_path):
     assert "can reach): a significant gain on 2 of 3 cells." in section
     assert "- MORTAR-select: on 1 of these cells, a significant gain on 1, a significant loss on 0; mean success 1.000" in section
     assert "carry every column" not in section  # no listed cell carries MORTAR+
+
+
+def test_a_fault_gets_one_section_whatever_its_parameters(tmp_path):
+    """action-noise takes each policy's own σ: its rows differ in the fault's parameters, and
+    still share one section (one row each), not one section per σ."""
+    folder = tmp_path / "cells"
+    folder.mkdir()
+    for task, sigma in (("point_reach", 6.4), ("cube_stack", 0.4)):
+        c = cell("mujoco", task, "standard", 0, {"none": 10, "mortar": 18}, fault="action-noise")
+        c["fault"] = {"name": "action-noise", "side": "policy", "params": {"correlation": 0.25, "sigma": sigma}}
+        (folder / f"{c['cell_id']}.json").write_text(json.dumps(c))
+    assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
+    report = (tmp_path / "out" / "REPORT.md").read_text()
+    assert report.count("## Fault: ") == 1
+    section = report.split("## Fault: action-noise\n")[1]
+    assert "| action-noise correlation=0.25 sigma=6.4 |" in section and "| action-noise correlation=0.25 sigma=0.4 |" in section
+    assert "a significant gain on 2 of 2 rows" in section
