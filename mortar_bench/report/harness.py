@@ -186,6 +186,8 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: MORTAR's variants and the sham control, compared with Ori and MORTAR on the rows that carry them
+VARIANTS = ("mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "sham")
 #: the variants the weak-cell table sets beside MORTAR, cell by cell
 WEAK_VARIANTS = ("mortar+", "mortar-cf", "mortar-cf+", "mortar-select")
 WEAK_BELOW = 0.95  # Ori's success under which a cell counts as one where repair has room
@@ -374,12 +376,10 @@ def write_report(folder: Path, out: Path) -> list[Path]:
          "A diagnostic beside a null result is a lead, not a cause. Diagnostics are means over the row's seeds."),
         "### Aggregates", aggregates(baseline, rq2) if baseline else "–\n",
     ]
-    variants = _methods_present(cells, ("none", "mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+",
-                                        "mortar-select", "sham"))
+    variants = _methods_present([c for c in cells if fault_name(fault_label(c)) == "none"], ("none", "mortar", *VARIANTS))
     if len(variants) > 2:
         sections += ["## MORTAR variants and the sham control",
-                     comparison_table(baseline, variants, paper=False, rows_with=("mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select",
-                                                                           "sham")),
+                     comparison_table(baseline, variants, paper=False, rows_with=VARIANTS),
                      "`mortar+` takes ε and the iteration count chosen per cell on validation seeds (disjoint from the "
                      "evaluation seeds) among (0.1, 3), (0.1, 10), (0.3, 3), (0.3, 10), the paper's first, and not repairing "
                      "at all, chosen only when strictly better than every setting; the choices "
@@ -411,6 +411,10 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         if any("mortar" in g["methods"] for g in rows.values()):
             sections += [f"### Where MORTAR helps, and why, under {fault}", where_and_why(rows),
                          f"### Aggregates under {fault}", aggregates(rows, _methods_present(under_fault, RQ2_METHODS))]
+        fault_variants = _methods_present(under_fault, ("none", "mortar", *VARIANTS))
+        if len(fault_variants) > 2:
+            sections += [f"### MORTAR variants and the sham control under {fault}",
+                         comparison_table(rows, fault_variants, paper=False, rows_with=VARIANTS)]
     if failed:
         sections += ["## Failed cells", "\n".join(f"- `{c['cell_id']}`: {c['reason']}" for c in failed) + "\n"]
     repairers = [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]

@@ -168,7 +168,7 @@ def test_a_fault_gets_one_section_whatever_its_parameters(tmp_path):
     folder = tmp_path / "cells"
     folder.mkdir()
     for task, sigma in (("point_reach", 6.4), ("cube_stack", 0.4)):
-        c = cell("mujoco", task, "standard", 0, {"none": 10, "mortar": 18}, fault="action-noise")
+        c = cell("mujoco", task, "standard", 0, {"none": 10, "mortar": 18, "sham": 11}, fault="action-noise")
         c["fault"] = {"name": "action-noise", "side": "policy", "params": {"correlation": 0.25, "sigma": sigma}}
         (folder / f"{c['cell_id']}.json").write_text(json.dumps(c))
     assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
@@ -177,3 +177,7 @@ def test_a_fault_gets_one_section_whatever_its_parameters(tmp_path):
     section = report.split("## Fault: action-noise\n")[1]
     assert "| action-noise correlation=0.25 sigma=6.4 |" in section and "| action-noise correlation=0.25 sigma=0.4 |" in section
     assert "a significant gain on 2 of 2 rows" in section
+    # the sham control ran under the fault only: its table is in the fault's section, not the fault-free one
+    assert "## MORTAR variants and the sham control\n" not in report
+    shams = section.split("### MORTAR variants and the sham control under action-noise")[1]
+    assert shams.count("| 0.55 [") == 2  # sham 11 of 20 on both rows
