@@ -263,19 +263,23 @@ def targets(groups: dict[tuple, dict]) -> str:
 
 
 def _plot_success(groups: dict[tuple, dict], methods: list[str], path: Path) -> Path:
-    """One row of bars per backend (and fault): success with its interval per method."""
+    """One row of bars per backend and fault (whatever its parameters, as in the report's
+    sections): success with its interval per method."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = sorted({(k[0], k[4]) for k in groups})
-    widest = max(sum(1 for k in groups if (k[0], k[4]) == panel) for panel in panels)
+    def panel_of(key: tuple) -> tuple[str, str]:
+        return key[0], fault_name(key[4])
+
+    panels = sorted({panel_of(k) for k in groups}, key=lambda p: (p[0], p[1] != "none", p[1]))
+    widest = max(sum(1 for k in groups if panel_of(k) == panel) for panel in panels)
     fig, axes = plt.subplots(len(panels), 1, figsize=(max(6.0, 0.75 * widest * len(methods) / 2), 3.2 * len(panels)),
                              squeeze=False)
     width = 0.8 / len(methods)
     for ax, panel in zip(axes[:, 0], panels):
-        keys = sorted(k for k in groups if (k[0], k[4]) == panel)
+        keys = sorted(k for k in groups if panel_of(k) == panel)
         for i, m in enumerate(methods):
             xs, ys, err = [], [], [[], []]
             for j, key in enumerate(keys):
