@@ -29,21 +29,26 @@ def cell_configs(args: argparse.Namespace) -> list:
 
 
 def run_configs(configs: list, out: Path, jobs: int, fresh: bool, progress: bool,
-                cache_dir: str | Path = ".cache/harness") -> list[dict]:
-    """Run what is not finished yet, one cell after another (each cell uses the pool)."""
+                cache_dir: str | Path = ".cache/harness") -> tuple[list[dict], dict[str, str]]:
+    """Run what is not finished yet, one cell after another (each cell uses the pool): the
+    stored cells, and the reason of each run that failed (a failed extension of a finished
+    cell keeps that cell's file as it was, but is a failure all the same)."""
     from mortar_bench.harness import Cache, run_cell
     from mortar_bench.harness.results import covers, read_cell, stored, write_cell
 
     cache = Cache(cache_dir, fresh=fresh)
-    cells = []
+    cells, failures = [], {}
     for config in configs:
         done = None if fresh else stored(out, config)
         if not covers(done, config):
             if progress:
                 print(f"cell {config.cell_id}", file=sys.stderr)
-            done = read_cell(write_cell(out, run_cell(config, cache, jobs, progress, done)))
+            result = run_cell(config, cache, jobs, progress, done)
+            if result.status != "done":
+                failures[config.cell_id] = result.reason
+            done = read_cell(write_cell(out, result, done))
         cells.append(done)
-    return cells
+    return cells, failures
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -52,11 +57,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     args.backends, args.tasks, args.policies, args.faults = [args.backend], [args.task], args.policy, [args.fault]
     configs = cell_configs(args)
     progress = sys.stderr.isatty()
-    cells = run_configs(configs, Path(args.out), args.jobs, args.fresh, progress, args.cache)
-    failed = [c for c in cells if c["status"] != "done"]
+    cells, failed = run_configs(configs, Path(args.out), args.jobs, args.fresh, progress, args.cache)
+    failed |= {c["cell_id"]: c["reason"] for c in cells if c["status"] != "done"}
     groups = pooled(cells)
     if args.json:
-        print(json.dumps({"cells": [c["cell_id"] for c in cells], "failed": {c["cell_id"]: c["reason"] for c in failed},
+        print(json.dumps({"cells": [c["cell_id"] for c in cells], "failed": failed,
                           "table": comparison_table(groups, args.methods) if groups else None}))
         return 1 if failed else 0
     if groups:
@@ -64,8 +69,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(timing_table(groups, args.methods))
         print("Success rate [95 % Wilson interval]; best of a row in bold; \"vs Ori\": episodes gained (+) and "
               "lost (−) against the original policy on the same seeds, exact McNemar p (* below 0.05).")
-    for c in failed:
-        print(f"cell {c['cell_id']} failed: {c['reason']}", file=sys.stderr)
+    for cell_id, reason in failed.items():
+        print(f"cell {cell_id} failed: {reason}", file=sys.stderr)
     print(f"cell files in {args.out}/ (mortar-bench report {args.out} writes the full report)")
     return 1 if failed else 0
 

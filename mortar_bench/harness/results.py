@@ -21,8 +21,26 @@ def cell_path(folder: str | Path, config: CellConfig) -> Path:
     return Path(folder) / f"{config.cell_id}.json"
 
 
-def write_cell(folder: str | Path, result: CellResult) -> Path:
-    return write_atomic(cell_path(folder, result.config), json.dumps(result.to_json(), indent=None) + "\n")
+def write_cell(folder: str | Path, result: CellResult, earlier: dict[str, Any] | None = None) -> Path:
+    """Store ``result`` (see :func:`to_store` for what a failed extension of ``earlier`` keeps)."""
+    return write_result(folder, result.config, result.to_json(), earlier)
+
+
+def write_result(folder: str | Path, config: CellConfig, result: dict[str, Any],
+                 earlier: dict[str, Any] | None = None) -> Path:
+    return write_atomic(cell_path(folder, config), json.dumps(to_store(result, earlier)) + "\n")
+
+
+def to_store(result: dict[str, Any], earlier: dict[str, Any] | None) -> dict[str, Any]:
+    """What the cell file keeps after a run: its result, except that a run which failed while
+    adding methods to ``earlier`` (the cell's finished result) keeps ``earlier`` and notes the
+    failure under ``failed_extensions``, so that adding a method can never destroy what a
+    cell has; a sweep still counts it as failed and a rerun tries again."""
+    if result["status"] == "done" or earlier is None or earlier.get("status") != "done":
+        return result
+    note = {"methods": [m for m in result["config"]["methods"] if m not in earlier["methods"]],
+            "reason": result["reason"], **{k: result[k] for k in ("code_version", "code_digest", "machine")}}
+    return {**earlier, "failed_extensions": [*earlier.get("failed_extensions", []), note]}
 
 
 def read_cell(path: str | Path) -> dict[str, Any]:

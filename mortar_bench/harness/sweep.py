@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from mortar_bench.harness.cache import DEFAULT_DIR, Cache
 from mortar_bench.harness.cell import CellConfig, CellResult, prepare, run_cell
-from mortar_bench.harness.results import covers, stored, write_cell
+from mortar_bench.harness.results import covers, stored, write_cell, write_result
 
 EXECUTORS = ("local", "ray")
 
@@ -202,10 +202,10 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
             elif err is not None:  # the task itself could not run: recorded, the sweep goes on
                 last = traceback.format_exception_only(type(err), err)[-1].strip()
                 failed = CellResult(config, "failed", f"{type(err).__name__} in the worker: {last}")
-                write_cell(out, failed)
+                write_cell(out, failed, earlier[i])
                 summary.failed[config.cell_id] = failed.reason
             else:
-                _write_json(out, config, result)
+                write_result(out, config, result, earlier[i])
                 if result["status"] == "done":
                     summary.done.append(config.cell_id)
                 else:
@@ -219,12 +219,3 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
         pool.close()
     summary.seconds = time.perf_counter() - start
     return summary
-
-
-def _write_json(out: Path, config: CellConfig, result: dict[str, Any]) -> Path:
-    import json
-
-    from mortar_bench.harness.results import cell_path
-    from mortar_bench.io import write_atomic
-
-    return write_atomic(cell_path(out, config), json.dumps(result) + "\n")

@@ -419,8 +419,12 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         if len(fault_variants) > 2:
             sections += [f"### MORTAR variants and the sham control under {fault}",
                          comparison_table(rows, fault_variants, paper=False, rows_with=VARIANTS)]
-    if failed:
-        sections += ["## Failed cells", "\n".join(f"- `{c['cell_id']}`: {c['reason']}" for c in failed) + "\n"]
+    extensions = [(c, f) for c in cells for f in c.get("failed_extensions", [])]
+    if failed or extensions:
+        sections += ["## Failed cells", "\n".join(
+            [f"- `{c['cell_id']}`: {c['reason']}" for c in failed]
+            + [f"- `{c['cell_id']}`, adding {', '.join(f['methods'])}: {f['reason']} (its other methods stand)"
+               for c, f in extensions]) + "\n"]
     repairers = [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]
     written = [_plot_success(groups, rq2, plots / "success.png"), _plot_repair_time(cells, repairers, plots / "repair_time.png")]
     sections += ["## Plots", "![success rates](plots/success.png)\n\n![repair time per step](plots/repair_time.png)"]

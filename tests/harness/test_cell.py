@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mortar_bench.harness import Cache, CellConfig, profiles, run_cell
+from mortar_bench.harness.cell import CellResult
 from mortar_bench.harness.results import finished, read_cell, write_cell
 from mortar_bench.report.cells import comparison_table, pooled
 
@@ -99,8 +100,8 @@ def test_finished_cells_are_skipped_and_a_degenerate_one_is_recorded_as_failed(c
     assert finished(out, CellConfig(**{**config.__dict__, "methods": ("none", "nm3")})) is None  # a method it lacks
     monkeypatch.setattr(cell_module, "run_cell", None)  # any attempt to run would fail
     monkeypatch.setattr(commands, "run_cell", None, raising=False)
-    again = commands.run_configs([config], out, jobs=1, fresh=False, progress=False)
-    assert again[0]["cell_id"] == config.cell_id
+    again, failures = commands.run_configs([config], out, jobs=1, fresh=False, progress=False)
+    assert again[0]["cell_id"] == config.cell_id and failures == {}
     monkeypatch.undo()
     # σ = 0: the scripted controller always succeeds, nothing separates safe from unsafe
     monkeypatch.setattr("mortar_bench.mortar.collect.find_noise", lambda *a, **k: (0.0, []))
@@ -141,6 +142,28 @@ def test_mortar_plus_is_run_again_when_its_tuned_settings_change(cache_dir, monk
     assert result.methods["mortar"]["robustness_all_specs"] == stored["methods"]["mortar"]["robustness_all_specs"]
     assert result.pipeline["bim_settings"]["chosen"] == chosen
     assert [e["methods"] for e in result.to_json()["extensions"]] == [["mortar+"]]
+
+
+def test_run_keeps_a_finished_cell_whose_extension_fails(cells, tmp_path, monkeypatch):
+    """`run` asked for one more method whose pipeline fails: the command reports the failure
+    (exit 1) and the cell file keeps its finished methods, noting the failure."""
+    import shutil
+
+    from mortar_bench import harness
+    from mortar_bench.commands import harness as commands
+    from mortar_bench.harness.results import cell_path
+
+    _, out = cells
+    shutil.copytree(out, tmp_path / "cells")
+    config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "safeexp", "mortar", "mortar-cf"),
+                        profile="smoke")
+    before = read_cell(cell_path(out, config))
+    monkeypatch.setattr(harness, "run_cell", lambda config, *a: CellResult(config, "failed", "degenerate branches"))
+    stored, failures = commands.run_configs([config], tmp_path / "cells", jobs=1, fresh=False, progress=False)
+    assert failures == {config.cell_id: "degenerate branches"}
+    assert stored[0]["status"] == "done" and stored[0]["methods"] == before["methods"]
+    assert stored[0]["failed_extensions"][0]["methods"] == ["mortar-cf"]
+    assert read_cell(cell_path(tmp_path / "cells", config)) == stored[0]
 
 
 def test_a_cell_tuned_among_other_candidates_is_not_covered(cache_dir, tmp_path):

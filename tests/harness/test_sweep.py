@@ -54,6 +54,29 @@ def test_a_sweep_asked_for_one_more_method_adds_it_to_the_finished_cells(local_r
         assert {m: cell["methods"][m] for m in before[name]["methods"]} == before[name]["methods"]
 
 
+def test_a_failed_extension_keeps_the_finished_cell(local_run, tmp_path, monkeypatch):
+    """Adding a method whose pipeline fails (a degenerate counterfactual dataset, say) must not
+    destroy the cell's finished methods: the file keeps them and notes the failure; the sweep
+    counts the cell failed, and a rerun tries the method again."""
+    import shutil
+
+    from mortar_bench.harness.cell import CellResult
+
+    out, cache, _ = local_run
+    shutil.copytree(out, tmp_path / "cells")
+    reason = "branch predictor: every training trajectory satisfies the standard spec"
+    monkeypatch.setattr(sweep_module, "prepare_task", lambda *a: None)
+    monkeypatch.setattr(sweep_module, "run_cell", lambda config, cache, earlier=None: CellResult(config, "failed", reason))
+    more = [CellConfig(**{**CONFIGS[0].__dict__, "methods": ("none", "safeexp", "mortar", "mortar-cf")})]
+    for attempt in (1, 2):
+        summary = sweep(more, tmp_path / "cells", "local", workers=1, cache_dir=cache)
+        assert summary.failed == {CONFIGS[0].cell_id: reason} and not summary.skipped
+        stored = json.loads((tmp_path / "cells" / f"{CONFIGS[0].cell_id}.json").read_text())
+        assert stored["status"] == "done" and stored["methods"] == json.loads(
+            (out / f"{CONFIGS[0].cell_id}.json").read_text())["methods"]
+        assert [(f["methods"], f["reason"]) for f in stored["failed_extensions"]] == [(["mortar-cf"], reason)] * attempt
+
+
 def test_ray_gives_the_same_cell_files_as_the_local_pool(local_run, tmp_path):
     ray = pytest.importorskip("ray")
     out, _, _ = local_run

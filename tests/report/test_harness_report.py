@@ -170,6 +170,8 @@ def test_a_fault_gets_one_section_whatever_its_parameters(tmp_path):
     for task, sigma in (("point_reach", 6.4), ("cube_stack", 0.4)):
         c = cell("mujoco", task, "standard", 0, {"none": 10, "mortar": 18, "sham": 11}, fault="action-noise")
         c["fault"] = {"name": "action-noise", "side": "policy", "params": {"correlation": 0.25, "sigma": sigma}}
+        if task == "point_reach":
+            c["failed_extensions"] = [{"methods": ["mortar-cf"], "reason": "branch predictor: degenerate"}]
         (folder / f"{c['cell_id']}.json").write_text(json.dumps(c))
     assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
     report = (tmp_path / "out" / "REPORT.md").read_text()
@@ -181,3 +183,6 @@ def test_a_fault_gets_one_section_whatever_its_parameters(tmp_path):
     assert "## MORTAR variants and the sham control\n" not in report
     shams = section.split("### MORTAR variants and the sham control under action-noise")[1]
     assert shams.count("| 0.55 [") == 2  # sham 11 of 20 on both rows
+    # a method that could not be added is listed, and the cell's other methods stay in every table
+    assert ("- `mujoco_point_reach_zoo-ppo_standard_action-noise_s0_quick`, adding mortar-cf: branch predictor: "
+            "degenerate (its other methods stand)") in report.split("## Failed cells")[1]
