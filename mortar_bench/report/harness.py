@@ -196,53 +196,64 @@ WEAK_BELOW = 0.95  # Ori's success under which a cell counts as one where repair
 def weak_cells_table(cells: list[dict]) -> str:
     """Every cell with Ori below WEAK_BELOW that carries a variant, one row per pipeline seed:
     the variants' targets are per cell (a gain significant on the cell's own paired
-    episodes), which pooling seeds would hide."""
+    episodes), which pooling seeds would hide. The summary comes per fault when there are
+    several, since repair's room differs between them, then over all."""
     methods = ["none", "mortar", *_methods_present(cells, WEAK_VARIANTS)]
     weak = sorted((c for c in cells if c["status"] == "done" and c["methods"]["none"]["success_rate"] < WEAK_BELOW
                    and any(m in c["methods"] for m in WEAK_VARIANTS)), key=lambda c: c["cell_id"])
     header = ["backend", "task", "policy", "spec", "fault", "seed", *(LABELS.get(m, m) for m in methods)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    counts = {m: {"cells": 0, "gains": 0, "losses": 0, "rate": [], "ori": []} for m in methods[1:]}
-    gained_by_any = 0  # cells where at least one repairer's gain is significant
-    for c in weak:
-        gained_here = False
+    outcomes = [_outcomes(c, methods[1:]) for c in weak]  # per cell: method -> +1, −1 or 0 (not significant)
+    for c, outcome in zip(weak, outcomes):
         row = [c["config"]["backend"], c["config"]["task"], POLICY_LABELS.get(c["config"]["policy"], c["config"]["policy"]),
                c["config"]["spec"], fault_label(c), str(c["config"]["seed"])]
         for m in methods:
-            if m not in c["methods"]:
-                row.append("–")
-                continue
-            result = c["methods"][m]
-            mark = ""
-            if m != "none":
-                test = mcnemar(np.array(c["methods"]["none"]["robustness"]) > 0, np.array(result["robustness"]) > 0)
-                significant = test["p_value"] < 0.05
-                mark = (" (+)" if test["gained"] > test["lost"] else " (−)") if significant else ""
-                counts[m]["cells"] += 1
-                counts[m]["rate"].append(result["success_rate"])
-                counts[m]["ori"].append(c["methods"]["none"]["success_rate"])
-                counts[m]["gains"] += significant and test["gained"] > test["lost"]
-                gained_here |= significant and test["gained"] > test["lost"]
-                counts[m]["losses"] += significant and test["gained"] < test["lost"]
-            row.append(f"{result['success_rate']:.2f}{mark}")
+            mark = {1: " (+)", -1: " (−)"}.get(outcome.get(m, 0), "")
+            row.append(f"{c['methods'][m]['success_rate']:.2f}{mark}" if m in c["methods"] else "–")
         lines.append("| " + " | ".join(row) + " |")
-        gained_by_any += gained_here
     lines.append("")
+    faults = sorted({fault_name(fault_label(c)) for c in weak}, key=lambda f: (f != "none", f))
+    parts = [(f"Under fault {f}:", [i for i, c in enumerate(weak) if fault_name(fault_label(c)) == f]) for f in faults]
+    if len(parts) > 1:
+        parts.append(("Over all faults:", list(range(len(weak)))))
+    for title, chosen in parts:
+        if len(parts) > 1:
+            lines += [title, ""]
+        lines += _weak_summary([weak[i] for i in chosen], [outcomes[i] for i in chosen], methods)
+        lines.append("")
+    return "\n".join(lines) + "\n" + (f"(+/−: significant against Ori on the cell's own episodes, exact McNemar, "
+                                      f"95 %.) A cell is listed when Ori's success on it is below {WEAK_BELOW}.\n")
+
+
+def _outcomes(cell: dict, methods: list[str]) -> dict[str, int]:
+    ori = np.array(cell["methods"]["none"]["robustness"]) > 0
+    outcome = {}
+    for m in (m for m in methods if m in cell["methods"]):
+        test = mcnemar(ori, np.array(cell["methods"][m]["robustness"]) > 0)
+        outcome[m] = int(np.sign(test["gained"] - test["lost"])) if test["p_value"] < 0.05 else 0
+    return outcome
+
+
+def _weak_summary(weak: list[dict], outcomes: list[dict[str, int]], methods: list[str]) -> list[str]:
+    lines = []
+    for m in methods[1:]:
+        have = [(c, o[m]) for c, o in zip(weak, outcomes) if m in o]
+        if not have:
+            continue
+        lines.append(f"- {LABELS.get(m, m)}: on {len(have)} of these cells, a significant gain on "
+                     f"{sum(o == 1 for _, o in have)}, a significant loss on {sum(o == -1 for _, o in have)}; mean "
+                     f"success {np.mean([c['methods'][m]['success_rate'] for c, _ in have]):.3f} against Ori's "
+                     f"{np.mean([c['methods']['none']['success_rate'] for c, _ in have]):.3f} on the same cells.")
     both = [c for c in weak if all(m in c["methods"] for m in methods)]
-    for m, n in ((m, n) for m, n in counts.items() if n["cells"]):
-        lines.append(f"- {LABELS.get(m, m)}: on {n['cells']} of these cells, a significant gain on {n['gains']}, "
-                     f"a significant loss on {n['losses']}; mean success {np.mean(n['rate']):.3f} against Ori's "
-                     f"{np.mean(n['ori']):.3f} on the same cells.")
     if both:
         means = ", ".join(f"{LABELS.get(m, m)} {np.mean([c['methods'][m]['success_rate'] for c in both]):.3f}"
                           for m in methods)
         lines.append(f"- Mean success over the {len(both)} cells that carry every column: {means}.")
     if weak:
         lines.append(f"- The best repairer per cell, picked after seeing the cell's evaluation (not a method: a bound on "
-                     f"what any choice among these columns can reach): a significant gain on {gained_by_any} of "
-                     f"{len(weak)} cells.")
-    return "\n".join(lines) + "\n\n" + (f"(+/−: significant against Ori on the cell's own episodes, exact McNemar, "
-                                        f"95 %.) A cell is listed when Ori's success on it is below {WEAK_BELOW}.\n")
+                     f"what any choice among these columns can reach): a significant gain on "
+                     f"{sum(1 in o.values() for o in outcomes)} of {len(weak)} cells.")
+    return lines
 
 
 def targets(groups: dict[tuple, dict]) -> str:

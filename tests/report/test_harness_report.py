@@ -186,3 +186,20 @@ def test_a_fault_gets_one_section_whatever_its_parameters(tmp_path):
     # a method that could not be added is listed, and the cell's other methods stay in every table
     assert ("- `mujoco_point_reach_zoo-ppo_standard_action-noise_s0_quick`, adding mortar-cf: branch predictor: "
             "degenerate (its other methods stand)") in report.split("## Failed cells")[1]
+
+
+def test_the_weak_cells_summary_comes_per_fault_then_over_all(tmp_path):
+    """Repair's room differs between faults: each fault gets its own counts, then all together."""
+    folder = tmp_path / "cells"
+    folder.mkdir()
+    for c in (cell("mujoco", "cube_stack", "strict", 0, {"none": 14, "mortar": 14, "mortar-select": 20}),
+              cell("mujoco", "cube_stack", "strict", 0, {"none": 10, "mortar": 11, "mortar-select": 11}, fault="action-noise")):
+        (folder / f"{c['cell_id']}.json").write_text(json.dumps(c))
+    assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
+    section = (tmp_path / "out" / "REPORT.md").read_text().split("### The variants cell by cell")[1].split("\n#")[0]
+    none, rest = section.split("Under fault none:")[1].split("Under fault action-noise:")
+    noisy, overall = rest.split("Over all faults:")
+    assert "- MORTAR-select: on 1 of these cells, a significant gain on 1, a significant loss on 0" in none
+    assert "- MORTAR-select: on 1 of these cells, a significant gain on 0, a significant loss on 0" in noisy
+    assert "- MORTAR-select: on 2 of these cells, a significant gain on 1, a significant loss on 0" in overall
+    assert "a significant gain on 1 of 2 cells." in overall and "a significant gain on 0 of 1 cells." in noisy
