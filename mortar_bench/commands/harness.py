@@ -58,7 +58,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     configs = cell_configs(args)
     progress = sys.stderr.isatty()
     cells, failed = run_configs(configs, Path(args.out), args.jobs, args.fresh, progress, args.cache)
-    failed |= {c["cell_id"]: c["reason"] for c in cells if c["status"] != "done"}
     groups = pooled(cells)
     if args.json:
         print(json.dumps({"cells": [c["cell_id"] for c in cells], "failed": failed,

@@ -35,8 +35,9 @@ def to_store(result: dict[str, Any], earlier: dict[str, Any] | None) -> dict[str
     """What the cell file keeps after a run: its result, except that a run which failed while
     adding methods to ``earlier`` (the cell's finished result) keeps ``earlier`` and notes the
     failure under ``failed_extensions``, so that adding a method can never destroy what a
-    cell has; a sweep still counts it as failed and a rerun tries again."""
-    if result["status"] == "done" or earlier is None or earlier.get("status") != "done":
+    cell has; a sweep still counts it as failed and a rerun tries again. ``earlier`` comes
+    from :func:`stored`, which returns finished results only."""
+    if result["status"] == "done" or earlier is None:
         return result
     note = {"methods": [m for m in result["config"]["methods"] if m not in earlier["methods"]],
             "reason": result["reason"], **{k: result[k] for k in ("code_version", "code_digest", "machine")}}

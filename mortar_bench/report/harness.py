@@ -212,8 +212,8 @@ def weak_cells_table(cells: list[dict]) -> str:
             row.append(f"{c['methods'][m]['success_rate']:.2f}{mark}" if m in c["methods"] else "–")
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
-    faults = sorted({fault_name(fault_label(c)) for c in weak}, key=lambda f: (f != "none", f))
-    parts = [(f"Under fault {f}:", [i for i, c in enumerate(weak) if fault_name(fault_label(c)) == f]) for f in faults]
+    faults = sorted({c["fault"]["name"] for c in weak}, key=lambda f: (f != "none", f))
+    parts = [(f"Under fault {f}:", [i for i, c in enumerate(weak) if c["fault"]["name"] == f]) for f in faults]
     if len(parts) > 1:
         parts.append(("Over all faults:", list(range(len(weak)))))
     for title, chosen in parts:
@@ -391,7 +391,7 @@ def write_report(folder: Path, out: Path) -> list[Path]:
          "A diagnostic beside a null result is a lead, not a cause. Diagnostics are means over the row's seeds."),
         "### Aggregates", aggregates(baseline, rq2) if baseline else "–\n",
     ]
-    variants = _methods_present([c for c in cells if fault_name(fault_label(c)) == "none"], ("none", "mortar", *VARIANTS))
+    variants = _methods_present([c for c in cells if c["fault"]["name"] == "none"], ("none", "mortar", *VARIANTS))
     if len(variants) > 2:
         sections += ["## MORTAR variants and the sham control",
                      comparison_table(baseline, variants, paper=False, rows_with=VARIANTS),
@@ -420,7 +420,7 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         sections += ["## Across simulators", cross_backend_table(baseline, rq2)]
     for fault in faults:
         rows = {k: g for k, g in groups.items() if fault_name(k[4]) == fault}
-        under_fault = [c for c in cells if c["status"] == "done" and fault_name(fault_label(c)) == fault]
+        under_fault = [c for c in cells if c["status"] == "done" and c["fault"]["name"] == fault]
         sections += [f"## Fault: {fault}",
                      comparison_table(rows, _methods_present(under_fault, RQ2_METHODS + RQ3_METHODS[2:]), paper=False)]
         if any("mortar" in g["methods"] for g in rows.values()):
