@@ -2,12 +2,20 @@
 
 Workers start from a ``forkserver`` (``spawn`` where there is none): forking a parent that
 has already run torch or a simulator copies its threads' locks in whatever state they
-were, which can hang the child. One job runs in the calling process, with no pool."""
+were, which can hang the child. One job runs in the calling process, with no pool.
+
+Every worker runs on one thread. By default torch and the BLAS libraries start one
+OpenMP thread per core in every process, and those threads spin while they wait: one
+worker alone kept both cores of a 2-core machine busy for no gain, and two workers fought
+over them (docs/harness.md, "Scaling and projection")."""
 from __future__ import annotations
 
 import multiprocessing
+import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
-from typing import Callable, Sequence, TypeVar
+from contextlib import contextmanager
+from typing import Callable, Iterator, Sequence, TypeVar
 
 from tqdm import tqdm
 
@@ -18,6 +26,41 @@ R = TypeVar("R")
 def pool_context() -> multiprocessing.context.BaseContext:
     methods = multiprocessing.get_all_start_methods()
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
+#: the variables that torch, OpenMP and the BLAS libraries read when they load
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def one_thread_worker() -> None:
+    """A pool worker's initializer: one thread for the rest of the process's life. The
+    variables reach libraries not yet loaded; torch, if a forkserver preloaded it, is told."""
+    for name in THREAD_VARIABLES:
+        os.environ[name] = "1"
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """One thread inside the block, for work that runs in the calling process. Also keeps a
+    fit's last bits independent of where it runs: a reduction's order depends on the thread
+    count, which differs between a process pool and a Ray worker (OMP_NUM_THREADS=1)."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with threadpool_limits(1):
+            yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """``workers`` processes from a forkserver, each on one thread."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=pool_context(), initializer=one_thread_worker)
 
 
 def map_chunks(fn: Callable[[tuple[T, ...]], list[R]], items: Sequence[T], jobs: int = 1, chunk: int = 1,
@@ -36,7 +79,7 @@ def map_chunks(fn: Callable[[tuple[T, ...]], list[R]], items: Sequence[T], jobs:
                 results += out
                 bar.update(len(c))
             return results
-        with ProcessPoolExecutor(max_workers=min(jobs, len(chunks)), mp_context=pool_context()) as pool:
+        with worker_pool(min(jobs, len(chunks))) as pool:
             for c, out in zip(chunks, pool.map(fn, chunks)):
                 results += out
                 bar.update(len(c))

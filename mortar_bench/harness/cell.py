@@ -11,7 +11,6 @@ cache, so cells that share them (the two specs of a task, other methods) reuse t
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
 from functools import partial
 from pathlib import Path
@@ -24,7 +23,7 @@ from mortar_bench.harness.faults import Fault
 from mortar_bench.harness.profiles import Profile, get_profile
 from mortar_bench.harness.stats import mcnemar, wilson
 from mortar_bench.mortar.repair import PSI_THRES
-from mortar_bench.parallel import map_chunks
+from mortar_bench.parallel import map_chunks, one_thread
 from mortar_bench.repairers import SELECTABLE, artefacts_needed, repairer_entries
 
 #: seeds: a pipeline seed's dataset, then evaluation, apart from each other and from the
@@ -140,23 +139,6 @@ def dataset_for(config: CellConfig, profile: Profile, sigma: float, cache: Cache
                      lambda: collect(config.backend, config.task, config.policy, profile.trajectories, sigma, start,
                                      jobs, progress),
                      lambda d, p: d.save(p), Dataset.load, ".npz")
-
-
-@contextmanager
-def one_thread():
-    """Fits on one thread: a reduction's order, and so the last bits of a fitted weight,
-    depends on the thread count, which differs between a process pool (torch's default)
-    and a Ray worker (OMP_NUM_THREADS=1); pinning it makes both give the same models."""
-    import torch
-    from threadpoolctl import threadpool_limits
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        with threadpool_limits(1):
-            yield
-    finally:
-        torch.set_num_threads(threads)
 
 
 def predictor_for(config: CellConfig, profile: Profile, dataset, dataset_path: Path, cache: Cache, progress: bool,

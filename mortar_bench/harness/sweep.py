@@ -79,7 +79,8 @@ Submit = Callable[[Callable, tuple], Any]
 
 
 class LocalExecutor:
-    """A process pool over the cores (forkserver); no pool at all for one worker."""
+    """A process pool over the cores (forkserver), one thread per worker; no pool at all for
+    one worker, which runs in the calling process on one thread."""
 
     lost_errors: tuple[type[BaseException], ...]
 
@@ -90,18 +91,20 @@ class LocalExecutor:
         self.lost_errors = (BrokenProcessPool,)
         self.pool = None
         if workers > 1:
-            from concurrent.futures import ProcessPoolExecutor
+            from mortar_bench.parallel import worker_pool
 
-            from mortar_bench.parallel import pool_context
-
-            self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=pool_context())
+            self.pool = worker_pool(workers)
 
     def map_unordered(self, fn: Callable, args: list[tuple]) -> Iterable[tuple[int, Any, BaseException | None]]:
         """(index, result, error) in completion order."""
         if self.pool is None:
+            from mortar_bench.parallel import one_thread
+
             for i, a in enumerate(args):
                 try:
-                    yield i, fn(*a), None
+                    with one_thread():  # as a pool worker or a Ray task would
+                        result = fn(*a)
+                    yield i, result, None
                 except Exception as err:  # noqa: BLE001
                     yield i, None, err
             return

@@ -137,3 +137,20 @@ def test_a_lost_worker_leaves_its_cell_unwritten(tmp_path, monkeypatch):
     assert summary.done == [CONFIGS[0].cell_id] and summary.lost == [CONFIGS[1].cell_id]
     assert [p.name for p in out.iterdir()] == [f"{CONFIGS[0].cell_id}.json"]  # no temporary or partial file
 
+
+
+def _torch_threads() -> int:
+    import torch
+
+    return torch.get_num_threads()
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_every_local_worker_runs_its_jobs_on_one_thread(workers):
+    # a worker on more threads than its core spins them against the other workers
+    pool = sweep_module.LocalExecutor(workers)
+    try:
+        results = [(err, threads) for _, threads, err in pool.map_unordered(_torch_threads, [()] * 3)]
+    finally:
+        pool.close()
+    assert results == [(None, 1)] * 3
