@@ -234,7 +234,20 @@ def _outcomes(cell: dict, methods: list[str]) -> dict[str, int]:
     return outcome
 
 
-def _weak_summary(weak: list[dict], outcomes: list[dict[str, int]], methods: list[str]) -> list[str]:
+def rq3_summary(cells: list[dict]) -> str:
+    """The optimisers cell by cell against Ori, as the variants are: RQ3's rows are single
+    seeds, and a pooled row would hide which cells an optimiser gains or loses on."""
+    optimisers = RQ3_METHODS[2:]
+    chosen = sorted((c for c in cells if c["status"] == "done" and any(m in c["methods"] for m in optimisers)),
+                    key=lambda c: c["cell_id"])
+    methods = ["none", *_methods_present(chosen, RQ3_METHODS[1:])]
+    outcomes = [_outcomes(c, methods[1:]) for c in chosen]
+    lines = [f"Per cell ({len(chosen)} cells carry an optimiser; exact McNemar against Ori on the cell's own "
+             "episodes, 95 %):", "", *_weak_summary(chosen, outcomes, methods, bound=False)]
+    return "\n".join(lines) + "\n"
+
+
+def _weak_summary(weak: list[dict], outcomes: list[dict[str, int]], methods: list[str], bound: bool = True) -> list[str]:
     lines = []
     for m in methods[1:]:
         have = [(c, o[m]) for c, o in zip(weak, outcomes) if m in o]
@@ -249,7 +262,7 @@ def _weak_summary(weak: list[dict], outcomes: list[dict[str, int]], methods: lis
         means = ", ".join(f"{LABELS.get(m, m)} {np.mean([c['methods'][m]['success_rate'] for c in both]):.3f}"
                           for m in methods)
         lines.append(f"- Mean success over the {len(both)} cells that carry every column: {means}.")
-    if weak:
+    if weak and bound:
         lines.append(f"- The best repairer per cell, picked after seeing the cell's evaluation (not a method: a bound on "
                      f"what any choice among these columns can reach): a significant gain on "
                      f"{sum(1 in o.values() for o in outcomes)} of {len(weak)} cells.")
@@ -414,7 +427,7 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         sections += ["### RQ1 of mortar-cf's counterfactual predictors (test split)", branch_rq1_table(cells)]
     if len(rq3) > 2:
         sections += ["## RQ3: optimisers for MORTAR's repair problem",
-                     comparison_table(baseline, rq3, rows_with=RQ3_METHODS[2:]),
+                     comparison_table(baseline, rq3, rows_with=RQ3_METHODS[2:]), rq3_summary(cells),
                      timing_table(baseline, rq3)]
     if len({k[0] for k in groups}) > 1:
         sections += ["## Across simulators", cross_backend_table(baseline, rq2)]

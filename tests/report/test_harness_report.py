@@ -203,3 +203,22 @@ def test_the_weak_cells_summary_comes_per_fault_then_over_all(tmp_path):
     assert "- MORTAR-select: on 1 of these cells, a significant gain on 0, a significant loss on 0" in noisy
     assert "- MORTAR-select: on 2 of these cells, a significant gain on 1, a significant loss on 0" in overall
     assert "a significant gain on 1 of 2 cells." in overall and "a significant gain on 0 of 1 cells." in noisy
+
+
+def test_the_rq3_summary_counts_each_optimiser_cell_by_cell(tmp_path):
+    """+6 −0 on 20 episodes is significant, so is −6; cells without an optimiser are left out."""
+    folder = tmp_path / "cells"
+    folder.mkdir()
+    for c in (cell("mujoco", "point_reach", "strict", 0, {"none": 10, "mortar": 16, "nm3": 16, "co100": 4}),
+              cell("mujoco", "cube_stack", "strict", 0, {"none": 10, "mortar": 10, "nm3": 11, "co100": 10}),
+              cell("mujoco", "cube_stack", "strict", 1, {"none": 2, "mortar": 20})):
+        (folder / f"{c['cell_id']}.json").write_text(json.dumps(c))
+    assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
+    section = (tmp_path / "out" / "REPORT.md").read_text().split("## RQ3")[1].split("\n#")[0]
+    assert "Per cell (2 cells carry an optimiser;" in section
+    assert ("- MORTAR: on 2 of these cells, a significant gain on 1, a significant loss on 0; mean success 0.650 "
+            "against Ori's 0.500 on the same cells.") in section
+    assert "- NM(3): on 2 of these cells, a significant gain on 1, a significant loss on 0; mean success 0.675" in section
+    assert "- CO(100): on 2 of these cells, a significant gain on 0, a significant loss on 1; mean success 0.350" in section
+    assert "Mean success over the 2 cells that carry every column: Ori 0.500, MORTAR 0.650, NM(3) 0.675, CO(100) 0.350." in section
+    assert "best repairer per cell" not in section
