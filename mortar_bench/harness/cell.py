@@ -451,27 +451,27 @@ def prepare(config: CellConfig, cache: Cache, stage: str, jobs: int = 1, progres
 
 
 def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipeline: dict[str, Any],
-                     requested: tuple[str, ...] = ()) -> dict[str, Any]:
+                     requested: tuple[str, ...] = ()) -> tuple[dict[str, Any], str | None]:
     """The method results of ``earlier`` (a stored result of the same cell) that a new run
-    would reproduce: only if its original episodes replay bit for bit and every model both
-    runs have is the same one (equal test metrics and repair bounds); otherwise none, and
-    the cell is evaluated anew. Adding a method to a finished cell thus costs that method's
-    episodes alone, and a changed pipeline can never be mixed into an old result. Settings
-    tuned on validation seeds that now come out otherwise (a new candidate set, say) make the
-    methods that use them stale: those of ``requested`` are left out, to be run again; if a
-    stale one is not requested, nothing is kept."""
+    would reproduce, and why none are, if so: only if its original episodes replay bit for
+    bit and every model both runs have is the same one (equal test metrics and repair bounds);
+    otherwise none, and the cell is evaluated anew. Adding a method to a finished cell thus
+    costs that method's episodes alone, and a changed pipeline can never be mixed into an old
+    result. Settings tuned on validation seeds that now come out otherwise (a new candidate
+    set, say) make the methods that use them stale: those of ``requested`` are left out, to be
+    run again; if a stale one is not requested, nothing is kept."""
     if not earlier or earlier.get("status") != "done":
-        return {}
+        return {}, None
     old = earlier["methods"]["none"]["robustness_all_specs"]
     if {s: [r["robustness"][s] for r in original] for s in old} != old:
-        return {}
+        return {}, "the original policy's episodes do not come out as stored"
     fields = {"predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
               "branch_predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
               "safety_layer": ("test_r2_next_constraint", "test_r2_constraint_change")}
     for model, keys in fields.items():
         if model in pipeline and model in earlier["pipeline"]:
             if any(pipeline[model][k] != earlier["pipeline"][model][k] for k in keys):
-                return {}
+                return {}, f"the {model.replace('_', ' ')} comes out otherwise than stored"
     stale: set[str] = set()
     entries = repairer_entries()
     for kind in TUNED:
@@ -479,8 +479,23 @@ def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipel
         if new and old and new["chosen"] != old["chosen"]:
             stale |= {m for m in earlier["methods"] if m in entries and kind in entries[m].needs}
     if not stale <= set(requested):
-        return {}
-    return {m: r for m, r in earlier["methods"].items() if m != "none" and m not in stale}
+        return {}, f"the tuned settings of {', '.join(sorted(stale))} come out otherwise than stored"
+    return {m: r for m, r in earlier["methods"].items() if m != "none" and m not in stale}, None
+
+
+def _keep_or_refuse(earlier: dict[str, Any] | None, kept: dict[str, Any], why: str | None,
+                    requested: tuple[str, ...]) -> None:
+    """A cell that cannot be extended is measured anew with the requested methods alone, which
+    would drop the stored ones not requested (a cell extended on another machine, where the
+    episodes replay otherwise, say): refused instead, so the file keeps them and notes why."""
+    if not earlier or earlier.get("status") != "done":
+        return
+    lost = [m for m in earlier["methods"] if m != "none" and m not in kept and m not in requested]
+    if lost:
+        raise CellError(f"cannot extend the stored cell: {why}, and measuring it anew would drop "
+                        f"{', '.join(lost)}; ask for all of its methods "
+                        f"(--methods {','.join(dict.fromkeys([*earlier['methods'], *requested]))}) "
+                        "to measure it anew here, or --fresh to replace it")
 
 
 def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress: bool, start: float,
@@ -539,7 +554,8 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     if layer is not None:
         pipeline["safety_layer"] = {"file": layer_path.name, **{k: layer.meta[k] for k in (
             "constraints", "test_r2_next_constraint", "test_r2_constraint_change")}}
-    kept = reusable_methods(earlier, original, pipeline, config.methods)
+    kept, why = reusable_methods(earlier, original, pipeline, config.methods)
+    _keep_or_refuse(earlier, kept, why, config.methods)
     others = [m for m in config.methods if m != "none" and m not in kept]
     desc = _desc(config)
     rows = _evaluate(job, [(m, s) for m in others for s in seeds], jobs, progress, f"{desc} {'/'.join(others)}")

@@ -221,20 +221,44 @@ def test_a_finished_cell_asked_for_more_methods_runs_only_those(cells, cache_dir
     assert data["seconds"] > stored["seconds"]
 
 
-@pytest.mark.parametrize("change", ["original episodes", "predictor"])
-def test_an_earlier_result_whose_pipeline_does_not_replay_is_not_kept(cells, cache_dir, monkeypatch, change):
-    (_, _, stored), = cells[0][:1]
+def _not_replaying(stored: dict, change: str) -> dict:
     earlier = json.loads(json.dumps(stored))
     if change == "original episodes":
         earlier["methods"]["none"]["robustness_all_specs"]["standard"][0] += 1e-9
     else:
         earlier["pipeline"]["predictor"]["psi_max"] += 1e-9
+    return earlier
+
+
+@pytest.mark.parametrize("change", ["original episodes", "predictor"])
+def test_an_earlier_result_whose_pipeline_does_not_replay_is_not_kept(cells, cache_dir, monkeypatch, change):
+    (_, _, stored), = cells[0][:1]
+    items = _evaluated(monkeypatch)
+    config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "safeexp", "mortar", "sham"),
+                        profile="smoke")
+    result = run_cell(config, Cache(cache_dir), earlier=_not_replaying(stored, change))
+    assert {m for m, _ in items} == {"safeexp", "mortar", "sham"}
+    assert list(result.methods) == ["none", "safeexp", "mortar", "sham"]
+    assert result.to_json()["extensions"] == []
+
+
+@pytest.mark.parametrize("change", ["original episodes", "predictor"])
+def test_a_cell_that_does_not_replay_is_not_measured_anew_without_its_stored_methods(cells, cache_dir, tmp_path,
+                                                                                   monkeypatch, change):
+    """Measuring it anew with the requested methods alone would drop safeexp: the run fails
+    with the reason and the remedy, evaluates nothing, and the cell file keeps every method."""
+    (_, _, stored), = cells[0][:1]
+    earlier = _not_replaying(stored, change)
     items = _evaluated(monkeypatch)
     config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "mortar", "sham"),
                         profile="smoke")
     result = run_cell(config, Cache(cache_dir), earlier=earlier)
-    assert {m for m, _ in items} == {"mortar", "sham"} and list(result.methods) == ["none", "mortar", "sham"]
-    assert result.to_json()["extensions"] == []
+    assert result.status == "failed" and items == []
+    why = "original policy's episodes do not come out" if change == "original episodes" else "predictor comes out otherwise"
+    assert why in result.reason and "would drop safeexp" in result.reason
+    assert "--methods none,safeexp,mortar,sham" in result.reason
+    kept = read_cell(write_cell(tmp_path, result, earlier))
+    assert kept["methods"] == earlier["methods"] and kept["failed_extensions"][0]["methods"] == ["sham"]
 
 
 def test_mortar_cf_fits_on_branches_of_the_policys_own_episodes_and_extends_a_finished_cell(cells, cache_dir,
