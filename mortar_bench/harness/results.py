@@ -92,7 +92,7 @@ def read_cells(folder: str | Path) -> list[dict[str, Any]]:
 
 CSV_FIELDS = ("cell_id", "backend", "task", "policy", "spec", "seed", "fault", "profile", "status", "method",
               "episodes", "success_rate", "ci_low", "ci_high", "gained", "lost", "p_value", "repair_rate",
-              "policy_median_us", "repair_median_us", "repair_p99_us")
+              "policy_median_us", "repair_median_us", "repair_mean_us", "repair_p99_us")
 
 
 def csv_rows(cells: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -107,7 +107,8 @@ def csv_rows(cells: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
                          "ci_low": m["success_ci95"][0], "ci_high": m["success_ci95"][1],
                          "gained": vs.get("gained", ""), "lost": vs.get("lost", ""), "p_value": vs.get("p_value", ""),
                          "repair_rate": m["repair_rate"], "policy_median_us": m["policy_time"]["median_us"],
-                         "repair_median_us": m["repair_time"]["median_us"], "repair_p99_us": m["repair_time"]["p99_us"]})
+                         "repair_median_us": m["repair_time"]["median_us"], "repair_mean_us": m["repair_time"]["mean_us"],
+                         "repair_p99_us": m["repair_time"]["p99_us"]})
         if not cell["methods"]:
             rows.append(base)
     return rows

@@ -15,6 +15,8 @@ LABELS = {"none": "Ori", "safeexp": "SafeExp", "mortar": "MORTAR", "nm3": "NM(3)
           "mortar-cf": "MORTAR-CF", "mortar-cf+": "MORTAR-CF+", "mortar-select": "MORTAR-select",
           "sham": "sham"}
 POLICY_LABELS = {"zoo:ppo": "PPO", "zoo:trpo": "TRPO", "scripted": "scripted"}
+#: the parts of a control step a cell times (``<part>_time`` in a method result)
+TIMED = ("policy", "step", "repair")
 #: the paper's success rates (Isaac Sim): Table 4 (RQ2: Ori, SafeExp, MORTAR) and Table 6
 #: (RQ3: NM(3), NM(100), CO(3), CO(100)), per (task, policy, spec)
 _PAPER_ROWS = """
@@ -47,8 +49,8 @@ def pooled(cells: Iterable[dict[str, Any]], fault: str | None = None) -> dict[tu
     """(backend, task, policy, spec, fault, profile) → per method: outcomes pooled over seeds, the
     baseline's outcomes on the same episodes, and time statistics per seed."""
     groups: dict[tuple, dict[str, Any]] = defaultdict(lambda: {"methods": defaultdict(lambda: {
-        "success": [], "baseline": [], "repair_rate": [], "repair_median_us": [], "policy_median_us": [],
-        "step_median_us": [], "repair_quantiles_us": []}), "seeds": [], "cells": []})
+        "success": [], "baseline": [], "repair_rate": [], "repair_quantiles_us": [],
+        **{f"{part}_{stat}_us": [] for part in TIMED for stat in ("median", "mean")}}), "seeds": [], "cells": []})
     for cell in cells:
         if cell["status"] != "done":
             continue
@@ -66,9 +68,9 @@ def pooled(cells: Iterable[dict[str, Any]], fault: str | None = None) -> dict[tu
             slot["success"] += (np.asarray(m["robustness"]) > 0).tolist()
             slot["baseline"] += base.tolist()
             slot["repair_rate"].append(m["repair_rate"])
-            slot["repair_median_us"].append(m["repair_time"]["median_us"])
-            slot["policy_median_us"].append(m["policy_time"]["median_us"])
-            slot["step_median_us"].append(m.get("step_time", {}).get("median_us", float("nan")))
+            for part in TIMED:
+                for stat in ("median", "mean"):
+                    slot[f"{part}_{stat}_us"].append(m.get(f"{part}_time", {}).get(f"{stat}_us", float("nan")))
             slot["repair_quantiles_us"].append(m["repair_time"]["quantiles_us"])
     return dict(groups)
 
@@ -89,9 +91,9 @@ def method_summary(slot: dict[str, Any]) -> dict[str, Any]:
     low, high = wilson(int(success.sum()), success.size)
     test = mcnemar(slot["baseline"], success)
     return {"rate": float(success.mean()), "low": low, "high": high, "n": int(success.size), **test,
-            "repair_rate": float(np.mean(slot["repair_rate"])), "repair_median_us": float(np.median(slot["repair_median_us"])),
-            "policy_median_us": float(np.median(slot["policy_median_us"])),
-            "step_median_us": float(np.nanmedian(slot["step_median_us"]))}
+            "repair_rate": float(np.mean(slot["repair_rate"])),
+            **{f"{part}_median_us": float(np.nanmedian(slot[f"{part}_median_us"])) for part in TIMED},
+            **{f"{part}_mean_us": float(np.nanmean(slot[f"{part}_mean_us"])) for part in TIMED}}
 
 
 def _rate_cell(s: dict[str, Any], best: bool) -> str:
@@ -164,11 +166,13 @@ def comparison_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]
 
 
 def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) -> str:
-    """Median per-step times (µs) of policy inference, the env step and each method's
-    repair call, and the repair's overhead relative to policy + step; paper beside it."""
+    """Per-step times (µs) of policy inference, the env step and each method's repair call,
+    and the repair's overhead relative to policy + step. Means over all steps, as the paper's
+    per-step times are: a repairer that optimises on a few steps only has a median of its
+    monitor call alone, which would hide what its optimisation costs; the median stands beside."""
     methods = [m for m in methods if m != "none"]
     header = ["backend", "task", "policy", "policy µs", "env step µs",
-              *(f"{LABELS.get(m, m)} repair µs (overhead)" for m in methods)]
+              *(f"{LABELS.get(m, m)} repair µs, mean / median (overhead)" for m in methods)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     seen = set()
     for key in sorted(groups):
@@ -178,13 +182,13 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
         seen.add((backend, task, policy))
         slots = groups[key]["methods"]
         ori = method_summary(slots["none"])
-        base = ori["policy_median_us"] + ori["step_median_us"]
-        row = [backend, task, POLICY_LABELS.get(policy, policy), f"{ori['policy_median_us']:.0f}",
-               f"{ori['step_median_us']:.0f}"]
+        base = ori["policy_mean_us"] + ori["step_mean_us"]
+        row = [backend, task, POLICY_LABELS.get(policy, policy), f"{ori['policy_mean_us']:.0f}",
+               f"{ori['step_mean_us']:.0f}"]
         for m in methods:
             if m in slots:
                 s = method_summary(slots[m])
-                row.append(f"{s['repair_median_us']:.1f} ({s['repair_median_us'] / base:.1%})")
+                row.append(f"{s['repair_mean_us']:.1f} / {s['repair_median_us']:.1f} ({s['repair_mean_us'] / base:.1%})")
             else:
                 row.append("–")
         lines.append("| " + " | ".join(row) + " |")

@@ -222,3 +222,19 @@ def test_the_rq3_summary_counts_each_optimiser_cell_by_cell(tmp_path):
     assert "- CO(100): on 2 of these cells, a significant gain on 0, a significant loss on 1; mean success 0.350" in section
     assert "Mean success over the 2 cells that carry every column: Ori 0.500, MORTAR 0.650, NM(3) 0.675, CO(100) 0.350." in section
     assert "best repairer per cell" not in section
+
+
+def test_the_per_step_times_are_means_over_all_steps_with_the_median_beside():
+    """An optimiser that repairs one step in ten: its median is the monitor call alone (20 µs),
+    its mean (20 + 0.1 × 3000 = 320 µs) what a step costs on average, and the overhead follows the
+    mean against policy + env step means (100 + 700)."""
+    from mortar_bench.report.cells import pooled, timing_table
+
+    c = cell("mujoco", "cube_stack", "strict", 0, {"none": 10, "co100": 12})
+    for m in c["methods"].values():
+        m["policy_time"] = {**m["policy_time"], "median_us": 90.0, "mean_us": 100.0}
+        m["step_time"] = {**m["step_time"], "median_us": 600.0, "mean_us": 700.0}
+    c["methods"]["co100"]["repair_time"] = {**c["methods"]["co100"]["repair_time"], "median_us": 20.0, "mean_us": 320.0}
+    table = timing_table(pooled([c]), ["none", "co100"])
+    assert "| mujoco | cube_stack | PPO | 100 | 700 | 320.0 / 20.0 (40.0%) |" in table
+    assert "CO(100) repair µs, mean / median (overhead)" in table
