@@ -304,16 +304,54 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _zoo_key(text: str) -> tuple[str, str, str]:
+def _zoo_key(text: str, option: str = "--reevaluate") -> tuple[str, str, str]:
     parts = text.split(":")
     if len(parts) != 3:
-        raise UsageError(f"--reevaluate takes BACKEND:TASK:ALGO (e.g. pybullet:peg_in_hole:ppo), got {text!r}")
+        raise UsageError(f"{option} takes BACKEND:TASK:ALGO (e.g. pybullet:peg_in_hole:ppo), got {text!r}")
     return parts[0], parts[1], parts[2]
+
+
+def _replayed_rows(selector: str) -> list[dict]:
+    """The manifest rows ``--replay`` names: one BACKEND:TASK:ALGO, a BACKEND, or ``all``."""
+    from mortar_bench.policies.zoo import manifest, zoo_row
+
+    if ":" in selector:
+        return [zoo_row(*_zoo_key(selector, "--replay"))]
+    rows = [r for r in manifest() if selector in ("all", r["backend"])]
+    if not rows:
+        backends = sorted({r["backend"] for r in manifest()})
+        raise UsageError(f"--replay: the zoo has no rows for {selector!r}; give all, one of {', '.join(backends)}, "
+                         "or BACKEND:TASK:ALGO")
+    return rows
+
+
+def _replay_zoo(selector: str, episodes: int, as_json: bool) -> int:
+    """Exit status 1 if any row's replay disagrees with its recorded episodes."""
+    from mortar_bench.policies.zoo import replay_zoo_row, zoo_name
+
+    rows = _replayed_rows(selector)
+    if not 1 <= episodes <= min(r["eval_episodes"] for r in rows):
+        raise UsageError(f"--episodes must be between 1 and {min(r['eval_episodes'] for r in rows)}, got {episodes}")
+    disagreeing = 0
+    for row in rows:
+        name = zoo_name(row["backend"], row["task"], row["algo"])
+        for spec, check in replay_zoo_row(row, episodes, progress=sys.stderr.isatty()).items():
+            disagreeing += not check.agrees
+            if as_json:
+                print(json.dumps({"row": name, "spec": spec, "agrees": check.agrees, "diverged": check.diverged,
+                                  "flipped": check.flipped, "max_difference": check.max_difference,
+                                  "success_recorded": check.success_recorded,
+                                  "success_replayed": check.success_replayed}), flush=True)
+            else:
+                print(f"{name} {spec}: {'agrees' if check.agrees else 'DISAGREES'}: {check.describe()}", flush=True)
+    return 1 if disagreeing else 0
 
 
 def _cmd_zoo(args: argparse.Namespace) -> int:
     from mortar_bench.policies.zoo import manifest, reevaluate_zoo_row, zoo_table
 
+    if args.replay:
+        return _replay_zoo(args.replay, args.episodes, args.json)
     if args.reevaluate:
         backend, task, algo = _zoo_key(args.reevaluate)
         row = reevaluate_zoo_row(backend, task, algo, args.note, progress=sys.stderr.isatty())
@@ -451,6 +489,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reevaluate", metavar="BACKEND:TASK:ALGO",
                    help="evaluate this zoo policy again (after a change of its backend) and rewrite its row")
     p.add_argument("--note", default="", help="with --reevaluate: the row's new note (say why)")
+    p.add_argument("--replay", metavar="ROWS",
+                   help="rerun recorded evaluation episodes and compare them with the manifest within the backend's "
+                        "cross-machine tolerance: all, a BACKEND, or BACKEND:TASK:ALGO; exit status 1 if any disagrees")
+    p.add_argument("--episodes", type=int, default=100, help="with --replay: the first N of each row's 100 episodes")
     p.set_defaults(func=_cmd_zoo)
     return parser
 

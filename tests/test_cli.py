@@ -79,3 +79,31 @@ def test_a_policy_missing_from_the_zoo_is_a_clear_error(tmp_path, monkeypatch, c
     monkeypatch.setattr(zoo, "MANIFEST", tmp_path / "manifest.json")
     assert main(["rollout", "--backend", "pybullet", "--task", "ball_catch", "--policy", "zoo:trpo"]) == 2
     assert "no trpo policy for ball_catch on pybullet; train one with: mortar-bench train" in capsys.readouterr().err
+
+
+def test_zoo_replay_reports_each_spec_and_fails_when_the_recording_is_not_reproduced(tmp_path, monkeypatch, capsys):
+    from mortar_bench.policies import zoo
+
+    row = zoo.zoo_row("pybullet", "point_reach", "ppo")  # PyBullet replays exactly on every machine measured
+    assert main(["zoo", "--replay", "pybullet:point_reach:ppo", "--episodes", "3", "--json"]) == 0
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [(l["row"], l["spec"], l["agrees"]) for l in lines] == [
+        ("pybullet_point_reach_ppo", "standard", True), ("pybullet_point_reach_ppo", "strict", True)]
+    assert all(l["diverged"] == 0 and l["success_recorded"] == l["success_replayed"] for l in lines)
+
+    shifted = {**row, "eval_robustness": {s: [r + 0.01 for r in v] for s, v in row["eval_robustness"].items()}}
+    (tmp_path / "manifest.json").write_text(json.dumps([shifted]))
+    monkeypatch.setattr(zoo, "MANIFEST", tmp_path / "manifest.json")
+    assert main(["zoo", "--replay", "pybullet", "--episodes", "3"]) == 1
+    out = capsys.readouterr().out
+    assert out.count("DISAGREES: 3 of 3 episodes differ by more than 1e-06") == 2, out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--replay", "gazebo"], "no rows for 'gazebo'; give all, one of mujoco, pybullet, robosuite"),
+    (["--replay", "pybullet:point_reach"], "--replay takes BACKEND:TASK:ALGO"),
+    (["--replay", "pybullet", "--episodes", "0"], "--episodes must be between 1 and 100"),
+])
+def test_zoo_replay_refuses_bad_input_naming_the_choices(args, message, capsys):
+    assert main(["zoo", *args]) == 2
+    assert message in capsys.readouterr().err

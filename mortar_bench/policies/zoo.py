@@ -148,6 +148,27 @@ def evaluate_for_zoo(backend: str, task: str, policy, progress: bool = False) ->
             "eval_robustness": {spec: [e.robustness[spec] for e in episodes] for spec in summary}}
 
 
+def replay_zoo_row(row: dict[str, Any], episodes: int = EVAL_EPISODES, progress: bool = False) -> dict[str, Any]:
+    """Rerun the first ``episodes`` evaluation episodes of a manifest row and compare them, spec
+    by spec, with the recorded robustness under the backend's measured cross-machine tolerance:
+    how a user checks that the shipped policies behave on their machine as where they were made."""
+    from mortar_bench.env import MortarEnv
+    from mortar_bench.policies.replay import compare_replay, tolerance_for
+    from mortar_bench.rollout import run_episodes
+
+    if not 1 <= episodes <= row["eval_episodes"]:
+        raise ValueError(f"episodes must be between 1 and the row's {row['eval_episodes']}, got {episodes}")
+    env = MortarEnv(row["task"], backend=row["backend"])
+    try:
+        replayed = run_episodes(env, load_zoo_policy(row["backend"], row["task"], row["algo"]), episodes,
+                                seed=row["eval_seeds"][0], progress=progress)
+    finally:
+        env.close()
+    return {spec: compare_replay(recorded[:episodes], [e.robustness[spec] for e in replayed],
+                                 tolerance_for(row["backend"]))
+            for spec, recorded in row["eval_robustness"].items()}
+
+
 def add_to_zoo(run: dict[str, Any], backend: str, task: str, algo: str, evaluation: dict[str, Any],
                note: str = "") -> dict[str, Any]:
     """Copy a finished run's policy into the zoo and write its manifest row (replacing any

@@ -8,7 +8,7 @@ import pytest
 
 import mortar_bench
 from mortar_bench.policies import make_policy, zoo
-from mortar_bench.policies.replay import compare_replay
+from mortar_bench.policies.replay import PHYSICS_TOLERANCE, ROBOSUITE_TOLERANCE, compare_replay, tolerance_for
 from mortar_bench.rollout import run_episodes
 from mortar_bench.tasks import TASKS
 from mortar_bench.tasks.spec import TaskSpec
@@ -28,9 +28,7 @@ def replay(row, policy, task=None, episodes=REPLAYED):
 @pytest.mark.parametrize("row", ROWS, ids=[zoo.zoo_name(r["backend"], r["task"], r["algo"]) for r in ROWS])
 def test_zoo_policy_is_verified_and_reproduces_its_evaluation(row):
     assert (zoo.ZOO / row["file"]).stat().st_size < 5_000_000
-    episodes = replay(row, zoo.load_zoo_policy(row["backend"], row["task"], row["algo"]))
-    for spec, recorded in row["eval_robustness"].items():
-        check = compare_replay(recorded[:REPLAYED], [e.robustness[spec] for e in episodes])
+    for spec, check in zoo.replay_zoo_row(row, REPLAYED).items():
         assert check.agrees, f"{spec}: {check.describe()}"
 
 
@@ -59,6 +57,30 @@ def test_the_tolerance_absorbs_rounding_and_catches_another_policy():
     assert not compare_replay(recorded, other).agrees
     scripted = [e.robustness["standard"] for e in replay(row, make_policy("scripted", task))]
     assert not compare_replay(recorded, scripted).agrees
+
+
+ROBOSUITE_PAIRS = [(ppo, trpo) for ppo in ROWS for trpo in ROWS
+                   if ppo["backend"] == trpo["backend"] == "robosuite" and ppo["task"] == trpo["task"]
+                   and (ppo["algo"], trpo["algo"]) == ("ppo", "trpo")]
+
+
+@pytest.mark.parametrize("ppo,trpo", ROBOSUITE_PAIRS, ids=[p["task"] for p, _ in ROBOSUITE_PAIRS])
+def test_the_robosuite_tolerance_still_tells_the_ppo_policy_from_the_trpo_one(ppo, trpo):
+    """The looser robosuite tolerance must not pass another policy's evaluation off as a replay:
+    the two recorded series run from the same seeds, so they are what a swapped file would give."""
+    assert ppo["eval_seeds"] == trpo["eval_seeds"]
+    for spec, recorded in ppo["eval_robustness"].items():
+        other = trpo["eval_robustness"][spec][:REPLAYED]
+        assert not compare_replay(recorded[:REPLAYED], other, ROBOSUITE_TOLERANCE).agrees, spec
+
+
+def test_each_backend_gets_its_measured_tolerance():
+    assert tolerance_for("robosuite") is ROBOSUITE_TOLERANCE
+    assert tolerance_for("mujoco") is tolerance_for("pybullet") is PHYSICS_TOLERANCE
+    assert tolerance_for("someone_elses_backend") is PHYSICS_TOLERANCE
+    drift = np.linspace(-0.5, 0.5, 10) + 5e-4  # robosuite-sized rounding: too much for MuJoCo's tolerance
+    assert compare_replay(np.linspace(-0.5, 0.5, 10), drift, ROBOSUITE_TOLERANCE).agrees
+    assert not compare_replay(np.linspace(-0.5, 0.5, 10), drift, PHYSICS_TOLERANCE).agrees
 
 
 def test_the_comparison_counts_divergence_and_flips():
