@@ -24,8 +24,11 @@ setup: $(BIN)/mortar-bench
 demo: setup
 	$(BIN)/mortar-bench run --backend pybullet --task cube_stack
 
+# The suite on TEST_WORKERS processes (pytest-xdist); a module that builds one shared pipeline
+# stays on one worker (xdist_group). TEST_WORKERS=0 runs it in this process.
+TEST_WORKERS ?= 2
 test: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 # Speed figures for the README, each measured against its baseline in the same run:
 # env.step vs raw physics (step_speed.json), MORTAR vs torch autograd and every repairer side by side

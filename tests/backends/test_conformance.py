@@ -11,7 +11,11 @@ from mortar_bench.policies import make_policy
 from mortar_bench.rollout import run_episodes, summarise
 from mortar_bench.tasks import TASKS
 
-SCRIPTED_EPISODES = 50
+#: every scripted controller succeeds in all 50 standard episodes on every backend
+#: (results/backends.md). 20 episodes let one that truly succeeds 80 % of the time pass with
+#: probability 0.21 (50 episodes: 0.05) and one that succeeds half the time with 2e-4; the 30
+#: episodes saved are 60 s per task on robosuite on a 2-core AMD EPYC.
+SCRIPTED_EPISODES = 20
 RANDOM_EPISODES = 40
 #: the random policy must do at least this much worse than the scripted controller
 RANDOM_GAP = 0.3

@@ -13,6 +13,9 @@ from mortar_bench.harness.cell import CellResult
 from mortar_bench.harness.results import finished, read_cell, write_cell
 from mortar_bench.report.cells import comparison_table, pooled
 
+# one worker builds this module's shared pipeline once (`make test` runs pytest -n 2 --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("test_cell")
+
 TINY = profiles.PROFILES["smoke"]
 
 

@@ -9,6 +9,9 @@ from mortar_bench.harness import CellConfig
 from mortar_bench.harness import sweep as sweep_module
 from mortar_bench.harness.sweep import sweep
 
+# one worker builds this module's shared pipeline once (`make test` runs pytest -n 2 --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("test_sweep")
+
 CONFIGS = [CellConfig("mujoco", "point_reach", "scripted", spec, methods=("none", "safeexp", "mortar"), profile="smoke")
            for spec in ("standard", "strict")]
 TIMINGS = {"seconds", "machine", "policy_time", "repair_time", "step_time"}

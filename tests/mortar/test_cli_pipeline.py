@@ -14,6 +14,9 @@ from mortar_bench.mortar.evaluate import EVAL_SEED_OFFSET
 from mortar_bench.mortar.predictor import rq1_metrics, split_trajectories
 from mortar_bench.policies import ScriptedController
 
+# one worker builds this module's shared pipeline once (`make test` runs pytest -n 2 --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("test_cli_pipeline")
+
 
 def cli(*args):
     proc = subprocess.run([sys.executable, "-m", "mortar_bench.cli", *args], capture_output=True, text=True)
