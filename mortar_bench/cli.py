@@ -15,7 +15,7 @@ from mortar_bench.io import InputFileError, check_file
 from mortar_bench.mortar.repair import ALPHA
 from mortar_bench.policies.zoo import PolicyFileError
 from mortar_bench.policies.base import POLICY_KINDS
-from mortar_bench.tasks import TASKS, UnknownNameError
+from mortar_bench.tasks import TASKS, UnknownNameError, get_task
 from mortar_bench.tasks.stl import describe
 
 EXIT_USAGE = 2
@@ -134,7 +134,6 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     from mortar_bench.mortar.collect import NoiseSearchError, collect
     from mortar_bench.policies.base import check_policy_kind
     from mortar_bench.report.rq1 import collection_summary
-    from mortar_bench.tasks import get_task
 
     get_task(args.task)  # fail on bad names before any worker starts
     check_policy_kind(args.policy)
@@ -316,7 +315,9 @@ def _replayed_rows(selector: str) -> list[dict]:
     from mortar_bench.policies.zoo import manifest, zoo_row
 
     if ":" in selector:
-        return [zoo_row(*_zoo_key(selector, "--replay"))]
+        backend, task, algo = _zoo_key(selector, "--replay")
+        get_task(task)
+        return [zoo_row(backend, task, algo)]
     rows = [r for r in manifest() if selector in ("all", r["backend"])]
     if not rows:
         backends = sorted({r["backend"] for r in manifest()})

@@ -102,6 +102,8 @@ def test_zoo_replay_reports_each_spec_and_fails_when_the_recording_is_not_reprod
 @pytest.mark.parametrize("args, message", [
     (["--replay", "gazebo"], "no rows for 'gazebo'; give all, one of mujoco, pybullet, robosuite"),
     (["--replay", "pybullet:point_reach"], "--replay takes BACKEND:TASK:ALGO"),
+    (["--replay", "pybullet:reach:ppo"], "unknown task 'reach'; choose one of: point_reach, cube_stack"),
+    (["--replay", "pybullet:point_reach:sac"], "unknown algorithm 'sac'; choose one of: ppo, trpo"),
     (["--replay", "pybullet", "--episodes", "0"], "--episodes must be between 1 and 100"),
 ])
 def test_zoo_replay_refuses_bad_input_naming_the_choices(args, message, capsys):
