@@ -9,9 +9,9 @@ Xeon; replaying all 100 of each row elsewhere (``mortar-bench rollout --policy z
 - MuJoCo (the same machine): most episodes agreed to ~1e-9; 0–4 of 100 per row differed by more
   than 1e-6, by at most 0.021, and one row's strict success moved by one episode (0.77 → 0.78).
 - robosuite (an AMD EPYC, 2026-12-17): cube_stack and peg_in_hole agreed to 1e-5, but on the
-  other tasks the operational-space controller amplifies rounding: 19–69 of 100 episodes per row
-  differed by more than 1e-4, at most 26 of 100 (ball_balance PPO, which diverges chaotically,
-  by up to 0.11) by more than 1e-3, and one outcome of 1,600 flipped.
+  other tasks the operational-space controller amplifies rounding (`mortar-bench zoo --replay
+  robosuite`): ball_balance PPO, which diverges chaotically, had 26 of 100 episodes beyond 1e-3
+  (by up to 0.11), every other row at most 2, and one outcome of 1,600 flipped.
 
 So a replay agrees if most episodes agree to the backend's per-episode tolerance and few flip
 their outcome. Another policy for the same task moves nearly every episode by far more: the zoo's
