@@ -50,6 +50,14 @@ CHUNK = 10  # episodes per worker task
 NOISE_BAND = (0.4, 0.8)  # noisy success the dataset aims at (paper Table 3)
 #: quantiles of the per-step times kept in a result, for distribution plots
 TIME_QUANTILES = np.linspace(0.0, 1.0, 101)
+#: a control step is a stall, left out of the time statistics, when the process spent more of
+#: its wall time off the CPU than on it, and more than this: the run was paused (SIGSTOP, a
+#: suspended machine). That is no method's cost, and one such step of half an hour outweighs
+#: 30,000 steps of microseconds in a mean. Contention is not a stall: the scheduler or a cgroup
+#: quota holding a worker back for a 0.1 s period, or three busy processes on two cores slowing
+#: every step about 1.5 times, slow the steps that compute as much as the others, and a rule
+#: that dropped them would drop an optimiser's long searches first. Time sweeps on an idle machine.
+STALL_SECONDS = 1.0
 DEFAULT_METHODS = ("none", "safeexp", "mortar")
 #: mortar-cf's counterfactual data (mortar/branches.py): 4 undecided steps of each base episode,
 #: 4 branches from each with AR(1) noise of σ 1 (actions are normalised to [-1, 1]) for 0.25 s,
@@ -237,26 +245,33 @@ class _Evaluation:
                 env = self.fault.wrap(RepairWrapper(plant, self._repairer(method, loaded)), "policy")
                 reset_policy(policy, seed)
                 obs, info = env.reset(seed=seed)
-                policy_s, repair_s, step_s, repairs, reached, gain = [], [], [], 0, 0, 0.0
+                policy_s, repair_s, step_s, repairs, reached, gain, shift = [], [], [], 0, 0, 0.0, 0.0
                 while True:
+                    cpu = time.process_time()  # outside the timed spans: ~0.5 µs, not in any figure
                     start = time.perf_counter()
                     action = np.asarray(policy(obs), dtype=np.float64)
                     stepped = time.perf_counter()
                     obs, _, terminated, truncated, info = env.step(action)
                     done = time.perf_counter()
-                    policy_s.append(stepped - start)
-                    repair_s.append(info["repair"]["seconds"])
-                    step_s.append(done - stepped - info["repair"]["seconds"])  # the env's step alone
+                    repair = info["repair"]["seconds"]
+                    times = (stepped - start, repair, done - stepped - repair)  # the env's step alone last
+                    if stalled(done - start, time.process_time() - cpu):
+                        times = (np.nan, np.nan, np.nan)
+                    for kept, seconds in zip((policy_s, repair_s, step_s), times):
+                        kept.append(seconds)
                     if info["repair"]["repaired"]:
                         repairs += 1
                         before, after = info["repair"]["psi_before"], info["repair"]["psi_after"]
                         reached += after >= PSI_THRES
                         gain += after - before
+                        shift += info["repair"]["shift"]
                     if terminated or truncated:
                         break
                 rows.append({"method": method, "seed": seed, "robustness": dict(info["robustness"]),
-                             "sim_error": info.get("sim_error"), "steps": len(policy_s), "repairs": repairs,
+                             "sim_error": info.get("sim_error"), "steps": len(policy_s),
+                             "stalled_steps": int(np.isnan(policy_s).sum()), "repairs": repairs,
                              "repairs_reaching_threshold": int(reached), "predicted_gain_sum": float(gain),
+                             "action_shift_sum": shift,
                              "policy_seconds": np.asarray(policy_s, np.float32),
                              "repair_seconds": np.asarray(repair_s, np.float32),
                              "step_seconds": np.asarray(step_s, np.float32)})
@@ -274,16 +289,33 @@ def _share(values: list[float], rows: list[dict]) -> float:
     return float(sum(values) / repairs) if repairs else float("nan")
 
 
-def _time_stats(seconds: np.ndarray) -> dict[str, Any]:
+def stalled(wall: float, cpu: float) -> bool:
+    """Whether a step of ``wall`` seconds, in which the process used ``cpu`` seconds of CPU
+    time (all its threads), was a stall (:data:`STALL_SECONDS`)."""
+    return wall - cpu > max(STALL_SECONDS, cpu)
+
+
+def _time_stats(seconds: np.ndarray, checked: bool = True) -> dict[str, Any]:
+    """Statistics of per-step times, stalls (NaN) left out and counted, so that a run paused
+    for half an hour cannot add minutes to a mean of microseconds. Episodes timed before
+    stalls were detected (cached by an earlier version) leave ``checked`` false and the count
+    out: unknown, not zero."""
     us = seconds.astype(np.float64) * 1e6
-    return {"mean_us": float(us.mean()), "median_us": float(np.median(us)), "p99_us": float(np.quantile(us, 0.99)),
-            "quantiles_us": np.quantile(us, TIME_QUANTILES).round(3).tolist()}
+    kept = us[np.isfinite(us)]
+    count = {"stalled_steps": int(us.size - kept.size)} if checked else {}
+    if kept.size == 0:
+        return {"mean_us": float("nan"), "median_us": float("nan"), "p99_us": float("nan"),
+                "quantiles_us": [float("nan")] * TIME_QUANTILES.size, **count}
+    return {"mean_us": float(kept.mean()), "median_us": float(np.median(kept)),
+            "p99_us": float(np.quantile(kept, 0.99)),
+            "quantiles_us": np.quantile(kept, TIME_QUANTILES).round(3).tolist(), **count}
 
 
 def _method_result(rows: list[dict], spec: str, baseline: np.ndarray | None) -> dict[str, Any]:
     robustness = np.array([r["robustness"][spec] for r in rows])
     success = robustness > 0
     steps = sum(r["steps"] for r in rows)
+    checked = all("stalled_steps" in r for r in rows)
     out = {
         "episodes": len(rows), "successes": int(success.sum()), "success_rate": float(success.mean()),
         "success_ci95": list(wilson(int(success.sum()), len(rows))),
@@ -295,9 +327,12 @@ def _method_result(rows: list[dict], spec: str, baseline: np.ndarray | None) -> 
         # linearisation) predicts safe, and the mean predicted gain of a repair
         "repairs_reaching_threshold": _share([r.get("repairs_reaching_threshold", 0) for r in rows], rows),
         "mean_predicted_gain": _share([r.get("predicted_gain_sum", 0.0) for r in rows], rows),
-        "policy_time": _time_stats(np.concatenate([r["policy_seconds"] for r in rows])),
-        "repair_time": _time_stats(np.concatenate([r["repair_seconds"] for r in rows])),
-        "step_time": _time_stats(np.concatenate([r["step_seconds"] for r in rows])),
+        # and how far it moved the action: the largest change to one dimension, in action units
+        # (the noise M was fitted on has the cell's σ in the same units)
+        **({"mean_action_shift": _share([r["action_shift_sum"] for r in rows], rows)}
+           if all("action_shift_sum" in r for r in rows) else {}),
+        **{f"{part}_time": _time_stats(np.concatenate([r[f"{part}_seconds"] for r in rows]), checked)
+           for part in ("policy", "repair", "step")},
     }
     if baseline is not None:
         out["vs_none"] = mcnemar(baseline, success)

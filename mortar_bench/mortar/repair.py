@@ -278,7 +278,9 @@ class RepairedPolicy:
 
 class RepairWrapper(gym.Wrapper):
     """Repairs each action given the observation it answers, for any gymnasium env with
-    Box spaces; the repairer's info is in ``info["repair"]``."""
+    Box spaces; the repairer's info is in ``info["repair"]``, with ``shift``, the largest
+    change the repair made to one action dimension: against the noise M was fitted on, it
+    says whether a repaired action is still among the actions M has seen."""
 
     def __init__(self, env: gym.Env, repairer: Repairer) -> None:
         super().__init__(env)
@@ -300,5 +302,6 @@ class RepairWrapper(gym.Wrapper):
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
         repaired, repair_info = self.repairer.repair(self._obs, action)
+        shift = float(np.max(np.abs(np.asarray(repaired, np.float64) - np.asarray(action, np.float64))))
         self._obs, reward, terminated, truncated, info = self.env.step(repaired.astype(self.env.action_space.dtype))
-        return self._obs, reward, terminated, truncated, {**info, "repair": repair_info}
+        return self._obs, reward, terminated, truncated, {**info, "repair": {**repair_info, "shift": shift}}

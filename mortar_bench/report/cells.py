@@ -17,6 +17,10 @@ LABELS = {"none": "Ori", "safeexp": "SafeExp", "mortar": "MORTAR", "nm3": "NM(3)
 POLICY_LABELS = {"zoo:ppo": "PPO", "zoo:trpo": "TRPO", "scripted": "scripted"}
 #: the parts of a control step a cell times (``<part>_time`` in a method result)
 TIMED = ("policy", "step", "repair")
+#: a step this long, in a cell timed before the harness left stalls out (its time statistics
+#: carry no ``stalled_steps``), is the run paused, not a method's cost: the longest repair
+#: call of any method in the committed cells that detect stalls is under 1 s
+UNDETECTED_STALL_US = 10e6
 #: the paper's success rates (Isaac Sim): Table 4 (RQ2: Ori, SafeExp, MORTAR) and Table 6
 #: (RQ3: NM(3), NM(100), CO(3), CO(100)), per (task, policy, spec)
 _PAPER_ROWS = """
@@ -45,11 +49,21 @@ PAPER: dict[tuple[str, str, str], dict[str, float]] = {
 PAPER_STEP_MS = {"none": 7.5, "mortar": 8.8, "nm3": 10.9, "nm100": 28.1, "co3": 8.8, "co100": 18.2}
 
 
+def method_times(m: dict[str, Any], part: str) -> dict[str, Any] | None:
+    """A method result's time statistics of ``part``, or None where they hold a stall that the
+    cell was timed too early to leave out (:data:`UNDETECTED_STALL_US`): a mean over 30,000
+    steps of microseconds with one of half an hour in it says nothing of the method."""
+    times = m.get(f"{part}_time")
+    if not times or ("stalled_steps" not in times and times["quantiles_us"][-1] > UNDETECTED_STALL_US):
+        return None
+    return times
+
+
 def pooled(cells: Iterable[dict[str, Any]], fault: str | None = None) -> dict[tuple, dict[str, Any]]:
     """(backend, task, policy, spec, fault, profile) → per method: outcomes pooled over seeds, the
     baseline's outcomes on the same episodes, and time statistics per seed."""
     groups: dict[tuple, dict[str, Any]] = defaultdict(lambda: {"methods": defaultdict(lambda: {
-        "success": [], "baseline": [], "repair_rate": [], "repair_quantiles_us": [],
+        "success": [], "baseline": [], "repair_rate": [], "stalled_parts": [],
         **{f"{part}_{stat}_us": [] for part in TIMED for stat in ("median", "mean")}}), "seeds": [], "cells": []})
     for cell in cells:
         if cell["status"] != "done":
@@ -69,9 +83,11 @@ def pooled(cells: Iterable[dict[str, Any]], fault: str | None = None) -> dict[tu
             slot["baseline"] += base.tolist()
             slot["repair_rate"].append(m["repair_rate"])
             for part in TIMED:
+                times = method_times(m, part)
+                if times is None and f"{part}_time" in m:
+                    slot["stalled_parts"].append(part)
                 for stat in ("median", "mean"):
-                    slot[f"{part}_{stat}_us"].append(m.get(f"{part}_time", {}).get(f"{stat}_us", float("nan")))
-            slot["repair_quantiles_us"].append(m["repair_time"]["quantiles_us"])
+                    slot[f"{part}_{stat}_us"].append(times[f"{stat}_us"] if times else float("nan"))
     return dict(groups)
 
 
@@ -92,8 +108,15 @@ def method_summary(slot: dict[str, Any]) -> dict[str, Any]:
     test = mcnemar(slot["baseline"], success)
     return {"rate": float(success.mean()), "low": low, "high": high, "n": int(success.size), **test,
             "repair_rate": float(np.mean(slot["repair_rate"])),
-            **{f"{part}_median_us": float(np.nanmedian(slot[f"{part}_median_us"])) for part in TIMED},
-            **{f"{part}_mean_us": float(np.nanmean(slot[f"{part}_mean_us"])) for part in TIMED}}
+            **{f"{part}_{stat}_us": _finite_mean(slot[f"{part}_{stat}_us"], stat) for part in TIMED
+               for stat in ("median", "mean")}}
+
+
+def _finite_mean(values: list[float], stat: str) -> float:
+    """The median (of medians) or mean (of means) over a group's cells, those whose timing is
+    left out (NaN) aside; NaN when none is left."""
+    kept = [v for v in values if np.isfinite(v)]
+    return float(np.median(kept) if stat == "median" else np.mean(kept)) if kept else float("nan")
 
 
 def _rate_cell(s: dict[str, Any], best: bool) -> str:
@@ -175,22 +198,33 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
               *(f"{LABELS.get(m, m)} repair µs, mean / median (overhead)" for m in methods)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     seen = set()
+    left_out = 0
     for key in sorted(groups):
         backend, task, policy, spec, fault, profile = key
         if (backend, task, policy) in seen:
             continue
         seen.add((backend, task, policy))
         slots = groups[key]["methods"]
+        # the statistics the row shows: Ori's policy and env step, each method's repair call
+        left_out += sum(p in ("policy", "step") for p in slots["none"]["stalled_parts"])
+        left_out += sum(slots[m]["stalled_parts"].count("repair") for m in methods if m in slots)
         ori = method_summary(slots["none"])
         base = ori["policy_mean_us"] + ori["step_mean_us"]
         row = [backend, task, POLICY_LABELS.get(policy, policy), f"{ori['policy_mean_us']:.0f}",
                f"{ori['step_mean_us']:.0f}"]
         for m in methods:
-            if m in slots:
-                s = method_summary(slots[m])
-                row.append(f"{s['repair_mean_us']:.1f} / {s['repair_median_us']:.1f} ({s['repair_mean_us'] / base:.1%})")
-            else:
+            s = method_summary(slots[m]) if m in slots else None
+            if s is None or not np.isfinite(s["repair_mean_us"]):
                 row.append("–")
+            else:
+                row.append(f"{s['repair_mean_us']:.1f} / {s['repair_median_us']:.1f} ({s['repair_mean_us'] / base:.1%})")
         lines.append("| " + " | ".join(row) + " |")
     paper = ", ".join(f"{LABELS[m]} {v} ms" for m, v in PAPER_STEP_MS.items())
-    return "\n".join(lines) + f"\n\nPaper (Isaac Sim, whole control step): {paper}; MORTAR's overhead 1.3 ms (17 %).\n"
+    note = ""
+    if left_out:
+        note = (f" Left out: {left_out} time statistics (a part of a step, of one method, in one cell) of cells timed "
+                "before the harness left stalls out, whose longest step exceeds "
+                f"{UNDETECTED_STALL_US / 1e6:.0f} s (the run was paused): the row's other cells give its figure, "
+                "\"–\" where none is left.")
+    return ("\n".join(lines) + f"\n\nPaper (Isaac Sim, whole control step): {paper}; MORTAR's overhead 1.3 ms (17 %)."
+            f"{note}\n")

@@ -11,7 +11,7 @@ from mortar_bench.harness.results import read_cells, write_csv
 from mortar_bench.harness.stats import aggregate, mcnemar, probability_of_improvement
 from mortar_bench.io import write_atomic
 from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, fault_label, fault_name,
-                                       method_summary, pooled, timing_table)
+                                       method_summary, method_times, pooled, timing_table)
 from mortar_bench.report.rq1 import DIAGNOSTIC_HEADER, DIAGNOSTIC_NOTE, DiagnosticSummary, diagnostic_columns
 
 RQ2_METHODS = ("none", "safeexp", "mortar")
@@ -85,9 +85,12 @@ def branch_rq1_table(cells: list[dict]) -> str:
 
 def repair_diagnostics(cells: list[dict], methods: list[str]) -> str:
     """Of the repaired steps: how often the repaired action is predicted safe, and the mean
-    predicted gain; the number that says whether a repair did what the model promised."""
-    header = ["backend", "task", "policy", "spec", "fault", *(f"{LABELS.get(m, m)} repaired steps (reach ψ_thres, gain)"
-                                                             for m in methods)]
+    predicted gain; the number that says whether a repair did what the model promised. And,
+    in cells that record it, the mean shift of the action (its largest change to one
+    dimension) in units of the σ of the noise M's data was collected with: a repair that moves
+    the action several σ asks M about actions it has seldom seen."""
+    header = ["backend", "task", "policy", "spec", "fault",
+              *(f"{LABELS.get(m, m)} repaired steps (reach ψ_thres, gain, shift/σ)" for m in methods)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for cell in sorted(cells, key=lambda c: c["cell_id"]):
         if cell["status"] != "done":
@@ -99,8 +102,11 @@ def repair_diagnostics(cells: list[dict], methods: list[str]) -> str:
             if data is None or "repairs_reaching_threshold" not in data:
                 row.append("–")
             else:
+                sigma = cell["pipeline"].get("sigma")
+                shift = (f", {data['mean_action_shift'] / sigma:.1f}σ"
+                         if sigma and np.isfinite(data.get("mean_action_shift", np.nan)) else "")
                 row.append(f"{data['repair_rate']:.1%} ({data['repairs_reaching_threshold']:.2f}, "
-                           f"{data['mean_predicted_gain']:+.4f})")
+                           f"{data['mean_predicted_gain']:+.4f}{shift})")
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
@@ -334,7 +340,8 @@ def _plot_repair_time(cells: list[dict], methods: list[str], path: Path) -> Path
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for m in methods:
-        curves = [c["methods"][m]["repair_time"]["quantiles_us"] for c in cells if c["status"] == "done" and m in c["methods"]]
+        curves = [times["quantiles_us"] for c in cells if c["status"] == "done" and m in c["methods"]
+                  if (times := method_times(c["methods"][m], "repair"))]
         if not curves:
             continue
         q = np.median(np.asarray(curves), axis=0)  # the median cell's quantile curve

@@ -333,3 +333,75 @@ def test_a_cell_without_the_noisy_models_searches_no_noise_unless_its_fault_need
         assert called == ["noise_level", "dataset_for"]
         assert result.fault.params == (("correlation", 0.25), ("sigma", result.pipeline["sigma"]))
     assert result.pipeline["policy_id"] and "branch_predictor" in result.pipeline
+
+
+@pytest.mark.parametrize("wall, cpu, expected", [
+    (1661.0, 0.001, True),  # the run paused with SIGSTOP for half an hour
+    (1.2, 0.0003, True),    # ... for a second
+    (0.105, 0.0004, False),  # a cgroup quota or the scheduler held it back for a period: contention
+    (0.49, 0.48, False),    # a long optimiser search computes throughout
+    (2.4, 1.3, False),      # a search of 1.3 s on a machine shared by three busy processes
+])
+def test_a_stall_is_a_step_spent_mostly_and_long_off_the_cpu(wall, cpu, expected):
+    from mortar_bench.harness.cell import stalled
+
+    assert stalled(wall, cpu) is expected
+
+
+def test_steps_the_process_spent_off_the_cpu_are_left_out_of_the_times_and_counted(monkeypatch):
+    """A policy that sleeps on one step (off the CPU, as a paused run is) and busy-waits on
+    another (a slow computation): the first is a stall, left out of every statistic; the
+    second is the method's cost and stays in the mean."""
+    import time
+
+    import mortar_bench.policies as policies
+    from mortar_bench.harness.cell import _Evaluation, _method_result
+    from mortar_bench.harness.faults import Fault
+
+    make = policies.make_policy
+
+    class Hiccup:
+        def __init__(self, inner):
+            self.inner, self.calls = inner, 0
+
+        def __call__(self, obs):
+            self.calls += 1
+            if self.calls == 3:
+                time.sleep(1.2)
+            if self.calls == 5:
+                end = time.process_time() + 0.1
+                while time.process_time() < end:
+                    pass
+            return self.inner(obs)
+
+    monkeypatch.setattr(policies, "make_policy", lambda *a, **k: Hiccup(make(*a, **k)))
+    job = _Evaluation("mujoco", "point_reach", "scripted", Fault.parse("none"), predictor=None, safety_layer=None)
+    (row,) = job((("none", 0),))
+    # a busy machine may stall other steps too (the test shares two cores with other work)
+    lost = np.isnan(row["policy_seconds"])
+    assert lost[2] and np.isnan(row["repair_seconds"][2]) and np.isnan(row["step_seconds"][2])
+    assert row["stalled_steps"] == lost.sum() < row["steps"] / 10
+    assert row["policy_seconds"][4] >= 0.1
+    stats = _method_result([row], "standard", None)["policy_time"]
+    kept = row["policy_seconds"][~lost].astype(np.float64) * 1e6
+    assert stats["stalled_steps"] == lost.sum() and stats["mean_us"] == pytest.approx(kept.mean())
+    assert stats["quantiles_us"][-1] == pytest.approx(kept.max(), rel=1e-6) and stats["mean_us"] > 0.1e6 / row["steps"]
+
+
+def test_times_from_episodes_cached_before_stalls_were_detected_do_not_claim_none():
+    from mortar_bench.harness.cell import _method_result
+
+    row = {"robustness": {"standard": 1.0}, "sim_error": None, "steps": 2, "repairs": 0,
+           **{f"{part}_seconds": np.array([1e-4, 2e-4], np.float32) for part in ("policy", "repair", "step")}}
+    assert "stalled_steps" not in _method_result([row], "standard", None)["policy_time"]
+    assert _method_result([{**row, "stalled_steps": 0}], "standard", None)["policy_time"]["stalled_steps"] == 0
+
+
+def test_a_cell_records_how_far_each_method_moved_the_actions_it_repaired(cells):
+    from mortar_bench.mortar.repair import ALPHA, EPSILON, ITERATIONS
+
+    stored = cells[0][0][2]["methods"]
+    assert stored["mortar"]["repair_rate"] > 0
+    assert 0 < stored["mortar"]["mean_action_shift"] <= ALPHA * EPSILON * ITERATIONS + 1e-9  # three sign steps of ε
+    assert stored["safeexp"]["mean_action_shift"] > 0 or stored["safeexp"]["repair_rate"] == 0
+    assert math.isnan(stored["none"]["mean_action_shift"])  # no step repaired: no shift to average

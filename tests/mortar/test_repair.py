@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from mortar_bench.mortar import MortarRepairer, RepairedPolicy, RepairWrapper, TorchMortarRepairer, fit
+from mortar_bench.mortar.repair import EPSILON, ITERATIONS
 from tests.mortar.synthetic import synthetic_dataset
 
 
@@ -116,6 +117,8 @@ def test_env_wrapper_repairs_with_the_current_observation(fast):
     assert info["repair"]["repaired"]
     assert env.unwrapped.last_action.dtype == np.float32
     assert not np.allclose(env.unwrapped.last_action, -1.0)
+    assert info["repair"]["shift"] == pytest.approx(np.max(np.abs(env.unwrapped.last_action + 1.0)), abs=1e-6)
+    assert 0 < info["repair"]["shift"] <= EPSILON * ITERATIONS + 1e-9  # three sign steps of ε at most
 
 
 def test_env_wrapper_refuses_mismatched_spaces(fast):

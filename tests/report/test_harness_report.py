@@ -238,3 +238,41 @@ def test_the_per_step_times_are_means_over_all_steps_with_the_median_beside():
     table = timing_table(pooled([c]), ["none", "co100"])
     assert "| mujoco | cube_stack | PPO | 100 | 700 | 320.0 / 20.0 (40.0%) |" in table
     assert "CO(100) repair µs, mean / median (overhead)" in table
+
+
+def test_a_timing_with_a_stall_the_cell_could_not_leave_out_is_left_out_of_the_means():
+    """Seed 1's MORTAR was timed before the harness left stalls out and holds one step of
+    half an hour (mean 56,000 µs): the row gives seed 0's 30 µs and says what it left out. A
+    cell that counts its stalls keeps its long steps: they were computed, not waited for."""
+    from mortar_bench.report.cells import pooled, timing_table
+
+    cells = [cell("mujoco", "ball_balance", "standard", s, {"none": 10, "mortar": 12}) for s in (0, 1, 2)]
+    for c in cells:
+        c["methods"]["mortar"]["repair_time"] = {**c["methods"]["mortar"]["repair_time"], "median_us": 20.0,
+                                                 "mean_us": 30.0}
+    stalled = cells[1]["methods"]["mortar"]["repair_time"]
+    stalled.update(mean_us=56_000.0, quantiles_us=[*stalled["quantiles_us"][:-1], 1661e6])
+    long_search = cells[2]["methods"]["mortar"]["repair_time"]
+    long_search.update(mean_us=90.0, quantiles_us=[*long_search["quantiles_us"][:-1], 12e6], stalled_steps=3)
+    hidden = cells[0]["methods"]["mortar"]["policy_time"]  # a statistic the row does not show
+    hidden["quantiles_us"] = [*hidden["quantiles_us"][:-1], 1e9]
+    table = timing_table(pooled(cells), ["none", "mortar"])
+    assert "| 60.0 / 20.0 (" in table  # the mean of seeds 0 and 2: 30 and 90
+    assert "Left out: 1 time statistics" in table
+    del cells[2]["methods"]["mortar"]["repair_time"]["stalled_steps"]  # now seed 2 is suspect as well
+    table = timing_table(pooled(cells), ["none", "mortar"])
+    assert "| 30.0 / 20.0 (" in table and "Left out: 2 time statistics" in table
+    cells[0]["methods"]["mortar"]["repair_time"]["quantiles_us"][-1] = 11e6
+    assert "| – |" in timing_table(pooled(cells), ["none", "mortar"])  # no seed's figure is left
+
+
+def test_the_repair_diagnostics_give_the_action_shift_in_units_of_the_datasets_noise():
+    from mortar_bench.report.harness import repair_diagnostics
+
+    old, new = (cell("mujoco", "peg_in_hole", "standard", s, {"none": 10, "mortar": 12}) for s in (0, 1))
+    for c in (old, new):
+        c["methods"]["mortar"].update(repairs_reaching_threshold=0.25, mean_predicted_gain=0.0123)
+    new["methods"]["mortar"]["mean_action_shift"] = 0.3  # the helper's cells have σ 0.2
+    rows = repair_diagnostics([old, new], ["mortar"]).splitlines()[2:]
+    assert rows[0].endswith("| 10.0% (0.25, +0.0123) |")  # made before shifts were recorded
+    assert rows[1].endswith("| 10.0% (0.25, +0.0123, 1.5σ) |")
