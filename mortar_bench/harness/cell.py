@@ -240,9 +240,14 @@ class _Evaluation:
         policy = make_policy(self.policy, base.task, backend=self.backend)
         loaded: dict[str, Any] = {}
         rows = []
+        warmed: set[str] = set()
         try:
             for method, seed in items:
-                env = self.fault.wrap(RepairWrapper(plant, self._repairer(method, loaded)), "policy")
+                repairer = self._repairer(method, loaded)
+                if method not in warmed:  # start-up is no step's cost: a JIT compile, a lazy import (1-3 s)
+                    warm_up(policy, repairer, base)
+                    warmed.add(method)
+                env = self.fault.wrap(RepairWrapper(plant, repairer), "policy")
                 reset_policy(policy, seed)
                 obs, info = env.reset(seed=seed)
                 policy_s, repair_s, step_s, repairs, reached, gain, shift = [], [], [], 0, 0, 0.0, 0.0
@@ -278,6 +283,16 @@ class _Evaluation:
         finally:
             base.close()
         return rows
+
+
+def warm_up(policy, repairer, env) -> None:
+    """One untimed call of ``policy`` and ``repairer`` on a zero observation and action before
+    the timed episodes, so that what the first call alone pays (numba compiling MORTAR's kernel,
+    torch's first forward pass) does not enter the per-step means. Episode state either of them
+    keeps is reset before every episode, so the call changes no outcome."""
+    obs = np.zeros(env.observation_space.shape)
+    policy(obs)
+    repairer.repair(obs, np.zeros(env.action_space.shape))
 
 
 def _evaluate(job: _Evaluation, items: list[tuple[str, int]], jobs: int, progress: bool, desc: str) -> list[dict]:

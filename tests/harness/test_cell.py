@@ -365,10 +365,10 @@ def test_steps_the_process_spent_off_the_cpu_are_left_out_of_the_times_and_count
             self.inner, self.calls = inner, 0
 
         def __call__(self, obs):
-            self.calls += 1
-            if self.calls == 3:
+            self.calls += 1  # the first call is the harness's untimed warm-up: steps 2 and 4 follow
+            if self.calls == 4:
                 time.sleep(1.2)
-            if self.calls == 5:
+            if self.calls == 6:
                 end = time.process_time() + 0.1
                 while time.process_time() < end:
                     pass
@@ -405,3 +405,33 @@ def test_a_cell_records_how_far_each_method_moved_the_actions_it_repaired(cells)
     assert 0 < stored["mortar"]["mean_action_shift"] <= ALPHA * EPSILON * ITERATIONS + 1e-9  # three sign steps of ε
     assert stored["safeexp"]["mean_action_shift"] > 0 or stored["safeexp"]["repair_rate"] == 0
     assert math.isnan(stored["none"]["mean_action_shift"])  # no step repaired: no shift to average
+
+
+def test_what_a_repairers_first_call_alone_pays_is_not_timed_as_a_step(monkeypatch):
+    """A repairer whose first call costs 0.3 s (numba compiling MORTAR's kernel costs 1-3 s):
+    the harness makes that call before the timed episodes, so no step's repair time holds it."""
+    import time
+
+    from mortar_bench import repairers
+    from mortar_bench.harness.cell import _Evaluation
+    from mortar_bench.harness.faults import Fault
+
+    class CompilesFirst:
+        calls = 0
+
+        def repair(self, obs, action):
+            CompilesFirst.calls += 1
+            start = time.perf_counter()
+            if CompilesFirst.calls == 1:
+                end = time.process_time() + 0.3
+                while time.process_time() < end:
+                    pass
+            return np.asarray(action, float), {"repaired": False, "psi_before": 1.0, "psi_after": 1.0,
+                                               "model_evals": 0, "seconds": time.perf_counter() - start}
+
+    monkeypatch.setattr(repairers, "_registered", dict(repairers._registered))
+    repairers.register_repairer("compiles-first", lambda artefacts: CompilesFirst(), needs=())
+    job = _Evaluation("mujoco", "point_reach", "scripted", Fault.parse("none"), predictor=None, safety_layer=None)
+    (row,) = job((("compiles-first", 0),))
+    assert CompilesFirst.calls == row["steps"] + 1
+    assert np.nanmax(row["repair_seconds"]) < 0.1
