@@ -397,14 +397,34 @@ def test_times_from_episodes_cached_before_stalls_were_detected_do_not_claim_non
     assert _method_result([{**row, "stalled_steps": 0}], "standard", None)["policy_time"]["stalled_steps"] == 0
 
 
-def test_a_cell_records_how_far_each_method_moved_the_actions_it_repaired(cells):
-    from mortar_bench.mortar.repair import ALPHA, EPSILON, ITERATIONS
+def test_a_cell_records_how_far_each_method_moved_the_actions_it_repaired(monkeypatch):
+    """A repairer that moves one dimension by 0.05 on every other step: the mean shift over
+    the repaired steps is 0.05, whatever the steps it left alone; no repair, no shift."""
+    import time
 
-    stored = cells[0][0][2]["methods"]
-    assert stored["mortar"]["repair_rate"] > 0
-    assert 0 < stored["mortar"]["mean_action_shift"] <= ALPHA * EPSILON * ITERATIONS + 1e-9  # three sign steps of ε
-    assert stored["safeexp"]["mean_action_shift"] > 0 or stored["safeexp"]["repair_rate"] == 0
-    assert math.isnan(stored["none"]["mean_action_shift"])  # no step repaired: no shift to average
+    from mortar_bench import repairers
+    from mortar_bench.harness.cell import _Evaluation, _method_result
+    from mortar_bench.harness.faults import Fault
+
+    class EveryOther:
+        calls = 0
+
+        def repair(self, obs, action):
+            EveryOther.calls += 1
+            start, out = time.perf_counter(), np.asarray(action, float).copy()
+            repaired = EveryOther.calls % 2 == 0
+            if repaired:
+                out[0] += 0.05 if out[0] < 0.9 else -0.05
+            return out, {"repaired": repaired, "psi_before": -0.1, "psi_after": 0.0, "model_evals": 1,
+                         "seconds": time.perf_counter() - start}
+
+    monkeypatch.setattr(repairers, "_registered", dict(repairers._registered))
+    repairers.register_repairer("every-other", lambda artefacts: EveryOther(), needs=())
+    job = _Evaluation("mujoco", "point_reach", "scripted", Fault.parse("none"), predictor=None, safety_layer=None)
+    rows = job((("every-other", 0), ("none", 0)))
+    moved = _method_result(rows[:1], "standard", None)
+    assert 0.4 < moved["repair_rate"] < 0.6 and moved["mean_action_shift"] == pytest.approx(0.05)
+    assert math.isnan(_method_result(rows[1:], "standard", None)["mean_action_shift"])
 
 
 def test_what_a_repairers_first_call_alone_pays_is_not_timed_as_a_step(monkeypatch):
