@@ -259,7 +259,7 @@ class _Evaluation:
                     obs, _, terminated, truncated, info = env.step(action)
                     done = time.perf_counter()
                     repair = info["repair"]["seconds"]
-                    times = (stepped - start, repair, done - stepped - repair)  # the env's step alone last
+                    times = (stepped - start, repair, done - stepped - repair)  # policy, repair, env step alone
                     if stalled(done - start, time.process_time() - cpu):
                         times = (np.nan, np.nan, np.nan)
                     for kept, seconds in zip((policy_s, repair_s, step_s), times):

@@ -18,8 +18,9 @@ POLICY_LABELS = {"zoo:ppo": "PPO", "zoo:trpo": "TRPO", "scripted": "scripted"}
 #: the parts of a control step a cell times (``<part>_time`` in a method result)
 TIMED = ("policy", "step", "repair")
 #: a step this long, in a cell timed before the harness left stalls out (its time statistics
-#: carry no ``stalled_steps``), is the run paused, not a method's cost: the longest repair
-#: call of any method in the committed cells that detect stalls is under 1 s
+#: carry no ``stalled_steps``), is the run paused, not a method's cost: apart from paused runs
+#: (126 s to 29 min), the longest step in any committed cell is 3.5 s, most likely a first call's
+#: numba compile
 UNDETECTED_STALL_US = 10e6
 #: the paper's success rates (Isaac Sim): Table 4 (RQ2: Ori, SafeExp, MORTAR) and Table 6
 #: (RQ3: NM(3), NM(100), CO(3), CO(100)), per (task, policy, spec)
@@ -108,11 +109,11 @@ def method_summary(slot: dict[str, Any]) -> dict[str, Any]:
     test = mcnemar(slot["baseline"], success)
     return {"rate": float(success.mean()), "low": low, "high": high, "n": int(success.size), **test,
             "repair_rate": float(np.mean(slot["repair_rate"])),
-            **{f"{part}_{stat}_us": _finite_mean(slot[f"{part}_{stat}_us"], stat) for part in TIMED
+            **{f"{part}_{stat}_us": _over_cells(slot[f"{part}_{stat}_us"], stat) for part in TIMED
                for stat in ("median", "mean")}}
 
 
-def _finite_mean(values: list[float], stat: str) -> float:
+def _over_cells(values: list[float], stat: str) -> float:
     """The median (of medians) or mean (of means) over a group's cells, those whose timing is
     left out (NaN) aside; NaN when none is left."""
     kept = [v for v in values if np.isfinite(v)]
