@@ -302,6 +302,8 @@ class RepairWrapper(gym.Wrapper):
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
         repaired, repair_info = self.repairer.repair(self._obs, action)
-        shift = float(np.max(np.abs(np.asarray(repaired, np.float64) - np.asarray(action, np.float64))))
+        shift = 0.0  # measured on repaired steps only: this runs inside every timed env step
+        if repair_info["repaired"]:
+            shift = float(np.max(np.abs(np.asarray(repaired, np.float64) - np.asarray(action, np.float64))))
         self._obs, reward, terminated, truncated, info = self.env.step(repaired.astype(self.env.action_space.dtype))
         return self._obs, reward, terminated, truncated, {**info, "repair": {**repair_info, "shift": shift}}
