@@ -7,7 +7,11 @@ were, which can hang the child. One job runs in the calling process, with no poo
 Every worker runs on one thread. By default torch and the BLAS libraries start one
 OpenMP thread per core in every process, and those threads spin while they wait: one
 worker alone kept both cores of a 2-core machine busy for no gain, and two workers fought
-over them (docs/harness.md, "Scaling and projection")."""
+over them (docs/harness.md, "Scaling and projection"). Setting ``OMP_NUM_THREADS`` is not
+enough on its own: the forkserver imports numpy before any worker starts, and numpy's
+OpenBLAS sizes its pool at import, so each worker also caps the libraries already loaded.
+Without that, every worker kept one OpenBLAS thread spinning in ``sched_yield`` after each
+small matrix product, and two workers on two cores timed their policy calls 2-10x slower."""
 from __future__ import annotations
 
 import multiprocessing
@@ -34,9 +38,13 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"
 
 def one_thread_worker() -> None:
     """A pool worker's initializer: one thread for the rest of the process's life. The
-    variables reach libraries not yet loaded; torch, if a forkserver preloaded it, is told."""
+    variables reach libraries not yet loaded; those a forkserver preloaded (numpy's OpenBLAS,
+    torch) are told directly."""
+    from threadpoolctl import threadpool_limits
+
     for name in THREAD_VARIABLES:
         os.environ[name] = "1"
+    threadpool_limits(1)  # called, not entered: the limit stays for the worker's life
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
 
@@ -74,10 +82,10 @@ def map_chunks(fn: Callable[[tuple[T, ...]], list[R]], items: Sequence[T], jobs:
     results: list[R] = []
     with tqdm(total=len(items), desc=desc, unit=unit, disable=not progress, leave=False) as bar:
         if jobs <= 1 or len(chunks) <= 1:
-            outputs = map(fn, chunks)
-            for c, out in zip(chunks, outputs):
-                results += out
-                bar.update(len(c))
+            with one_thread():  # as in a worker: the same sums in the same order, no idle spinning thread
+                for c in chunks:
+                    results += fn(c)
+                    bar.update(len(c))
             return results
         with worker_pool(min(jobs, len(chunks))) as pool:
             for c, out in zip(chunks, pool.map(fn, chunks)):
