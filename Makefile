@@ -92,8 +92,8 @@ scaling: setup
 	        --executor $$executor --jobs $$jobs --out $$run/cells --cache $$run/cache --json > $$run.json || exit 1; \
 	    echo "$$executor $$jobs $$(date +%s.%N) $$start" >> $(SCALING_DIR)/times.txt; \
 	done; done
-	@# the machine's own ceiling: the same rollout alone, then two at once
-	@roll="$(BIN)/mortar-bench rollout --backend mujoco --task ball_catch --policy zoo:ppo --episodes 60 --json"; \
+	@# the machine's own ceiling: the same rollout alone, then two at once, each on one thread as a worker is
+	@roll="env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(BIN)/mortar-bench rollout --backend mujoco --task ball_catch --policy zoo:ppo --episodes 60 --json"; \
 	start=$$(date +%s.%N); $$roll > /dev/null; one=$$(date +%s.%N); \
 	$$roll > /dev/null & $$roll > /dev/null; wait; two=$$(date +%s.%N); \
 	echo "ceiling $$start $$one $$two" >> $(SCALING_DIR)/times.txt
