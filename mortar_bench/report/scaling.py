@@ -1,5 +1,9 @@
 """Sweep scaling on one machine (``make scaling``): wall time of the same cells with 1 and 2
-workers on the local pool and on Ray, and the speed-up of 2 workers against 1."""
+workers on the local pool and on Ray, and the speed-up of 2 workers against 1.
+
+Each run also gives its cells' median env step: a shared virtual machine's speed drifts by up to
+2x within a measurement (a MuJoCo step of 1,027 µs in one cell, 459 µs in the next, one worker),
+and a speed-up is only read together with the step times of both runs."""
 from __future__ import annotations
 
 import json
@@ -27,7 +31,9 @@ def measure(folder: Path) -> dict[str, Any]:
         cells = read_cells(folder / f"{executor}{workers}" / "cells")
         runs.append({"executor": executor, "workers": int(workers), "wall_seconds": float(end) - float(start),
                      "cells": len(cells), "done": sum(c["status"] == "done" for c in cells),
-                     "cell_seconds": sorted(round(c["seconds"], 1) for c in cells)})
+                     "cell_seconds": sorted(round(c["seconds"], 1) for c in cells),
+                     "env_step_median_us": sorted(round(c["methods"]["none"]["step_time"]["median_us"])
+                                                  for c in cells if c["status"] == "done")})
     by = {(r["executor"], r["workers"]): r["wall_seconds"] for r in runs}
     speedup = {e: by[(e, 1)] / by[(e, 2)] for e in ("local", "ray") if (e, 1) in by and (e, 2) in by}
     machine = next(iter(read_cells(folder / f"{runs[0]['executor']}{runs[0]['workers']}" / "cells")), {}).get("machine")
@@ -38,11 +44,13 @@ def measure(folder: Path) -> dict[str, Any]:
 
 def scaling_table(path: str | Path) -> str:
     data = read_json(path, "the scaling summary of `make scaling`", "Make it with: make scaling", keys=("runs",))
-    lines = ["| executor | workers | cells | wall time | speed-up vs 1 worker |", "|---|---|---|---|---|"]
+    lines = ["| executor | workers | cells | wall time | speed-up vs 1 worker | env step per cell, median µs |",
+             "|---|---|---|---|---|---|"]
     base = {r["executor"]: r["wall_seconds"] for r in data["runs"] if r["workers"] == 1}
     for r in data["runs"]:
+        steps = ", ".join(str(us) for us in r.get("env_step_median_us", [])) or "–"
         lines.append(f"| {r['executor']} | {r['workers']} | {r['done']}/{r['cells']} | {r['wall_seconds'] / 60:.1f} min | "
-                     f"{base[r['executor']] / r['wall_seconds']:.2f}× |")
+                     f"{base[r['executor']] / r['wall_seconds']:.2f}× | {steps} |")
     ceiling = data.get("ceiling")
     if ceiling:
         lines.append(f"\nThe machine's own ceiling in the same session: one rollout alone {ceiling['one_process_seconds']:.1f} s, "
