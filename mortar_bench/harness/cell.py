@@ -241,6 +241,7 @@ class _Evaluation:
         loaded: dict[str, Any] = {}
         rows = []
         warmed: set[str] = set()
+        threads = timing_threads()
         try:
             for method, seed in items:
                 repairer = self._repairer(method, loaded)
@@ -276,13 +277,24 @@ class _Evaluation:
                              "sim_error": info.get("sim_error"), "steps": len(policy_s),
                              "stalled_steps": int(np.isnan(policy_s).sum()), "repairs": repairs,
                              "repairs_reaching_threshold": int(reached), "predicted_gain_sum": float(gain),
-                             "action_shift_sum": shift,
+                             "action_shift_sum": shift, "timed_threads": threads,
                              "policy_seconds": np.asarray(policy_s, np.float32),
                              "repair_seconds": np.asarray(repair_s, np.float32),
                              "step_seconds": np.asarray(step_s, np.float32)})
         finally:
             base.close()
         return rows
+
+
+def timing_threads() -> int:
+    """The most threads any native thread pool of this process starts (torch's, OpenMP's, a
+    BLAS's): 1 wherever the harness times steps (:mod:`mortar_bench.parallel`). Recorded with the
+    times because an extra thread spins after each call and takes a core from the next process:
+    a pool's workers once kept OpenBLAS at two threads, and their policy calls ran 2-10x slower."""
+    import torch
+    from threadpoolctl import threadpool_info
+
+    return max([torch.get_num_threads(), *(lib["num_threads"] for lib in threadpool_info())])
 
 
 def warm_up(policy, repairer, env) -> None:
@@ -348,6 +360,8 @@ def _method_result(rows: list[dict], spec: str, baseline: np.ndarray | None) -> 
            if all("action_shift_sum" in r for r in rows) else {}),
         **{f"{part}_time": _time_stats(np.concatenate([r[f"{part}_seconds"] for r in rows]), checked)
            for part in ("policy", "repair", "step")},
+        # the processes' native thread pools while timing (absent for episodes cached before the record)
+        **({"timed_threads": max(r["timed_threads"] for r in rows)} if all("timed_threads" in r for r in rows) else {}),
     }
     if baseline is not None:
         out["vs_none"] = mcnemar(baseline, success)

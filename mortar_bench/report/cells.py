@@ -200,12 +200,16 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     seen = set()
     left_out = 0
+    threaded: dict[str, bool | None] = {}  # cell id → timed with more than one thread (None: not recorded)
     for key in sorted(groups):
         backend, task, policy, spec, fault, profile = key
         if (backend, task, policy) in seen:
             continue
         seen.add((backend, task, policy))
         slots = groups[key]["methods"]
+        for cell in groups[key]["cells"]:
+            counts = [cell["methods"][m].get("timed_threads") for m in ("none", *methods) if m in cell["methods"]]
+            threaded[cell["cell_id"]] = None if None in counts else max(counts) > 1
         # the statistics the row shows: Ori's policy and env step, each method's repair call
         left_out += sum(p in ("policy", "step") for p in slots["none"]["stalled_parts"])
         left_out += sum(slots[m]["stalled_parts"].count("repair") for m in methods if m in slots)
@@ -227,5 +231,12 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
                 "before the harness left stalls out, whose longest step exceeds "
                 f"{UNDETECTED_STALL_US / 1e6:.0f} s (the run was paused): the row's other cells give its figure, "
                 "\"–\" where none is left.")
+    unrecorded = sum(t is None for t in threaded.values())
+    several = sum(t is True for t in threaded.values())
+    if unrecorded or several:
+        note += (f" Of the {len(threaded)} cells behind this table, {unrecorded} were timed before the harness recorded "
+                 f"its processes' thread pools and {several} with more than one thread: in a process pool such times "
+                 "can carry idle library threads spinning on the same cores (up to 10x on the policy call; "
+                 "docs/harness.md, \"The committed grid\").")
     return ("\n".join(lines) + f"\n\nPaper (Isaac Sim, whole control step): {paper}; MORTAR's overhead 1.3 ms (17 %)."
             f"{note}\n")

@@ -455,3 +455,27 @@ def test_what_a_repairers_first_call_alone_pays_is_not_timed_as_a_step(monkeypat
     (row,) = job((("compiles-first", 0),))
     assert CompilesFirst.calls == row["steps"] + 1
     assert np.nanmax(row["repair_seconds"]) < 0.1
+
+
+def test_a_cell_records_the_thread_pools_its_steps_were_timed_with():
+    """One thread where the harness times (map_chunks pins it, as a pool worker is pinned); the
+    record follows the process's real setting, and episodes cached without it claim nothing."""
+    import torch
+
+    from mortar_bench.harness.cell import _Evaluation, _method_result
+    from mortar_bench.harness.faults import Fault
+    from mortar_bench.parallel import map_chunks
+
+    job = _Evaluation("mujoco", "point_reach", "scripted", Fault.parse("none"), predictor=None, safety_layer=None)
+    (pinned,) = map_chunks(job, [("none", 0)], jobs=1)
+    assert pinned["timed_threads"] == 1
+    before = torch.get_num_threads()
+    torch.set_num_threads(3)
+    try:
+        (loose,) = job((("none", 0),))
+    finally:
+        torch.set_num_threads(before)
+    assert loose["timed_threads"] == 3
+    assert _method_result([pinned, loose], "standard", None)["timed_threads"] == 3
+    cached = {k: v for k, v in pinned.items() if k != "timed_threads"}
+    assert "timed_threads" not in _method_result([pinned, cached], "standard", None)

@@ -276,3 +276,21 @@ def test_the_repair_diagnostics_give_the_action_shift_in_units_of_the_datasets_n
     rows = repair_diagnostics([old, new], ["mortar"]).splitlines()[2:]
     assert rows[0].endswith("| 10.0% (0.25, +0.0123) |")  # made before shifts were recorded
     assert rows[1].endswith("| 10.0% (0.25, +0.0123, 1.5σ) |")
+
+
+def test_the_per_step_table_says_how_many_of_its_cells_were_timed_without_one_thread():
+    """Seed 0 timed on one thread, seed 1 on two, seed 2 before the record: the footnote counts
+    the last two; with every cell on one thread it says nothing."""
+    from mortar_bench.report.cells import pooled, timing_table
+
+    cells = [cell("mujoco", "ball_balance", "standard", s, {"none": 10, "mortar": 12}) for s in (0, 1, 2)]
+    for c, threads in zip(cells, (1, 2, None)):
+        for m in c["methods"].values():
+            if threads is not None:
+                m["timed_threads"] = threads
+    table = timing_table(pooled(cells), ["none", "mortar"])
+    assert "Of the 3 cells behind this table, 1 were timed before the harness recorded its processes' thread pools and 1 with more than one thread" in table
+    for c in cells:
+        for m in c["methods"].values():
+            m["timed_threads"] = 1
+    assert "thread" not in timing_table(pooled(cells), ["none", "mortar"])
