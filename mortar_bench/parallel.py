@@ -11,7 +11,7 @@ over them (docs/harness.md, "Scaling and projection"). Setting ``OMP_NUM_THREADS
 enough on its own: the forkserver imports numpy before any worker starts, and numpy's
 OpenBLAS sizes its pool at import, so each worker also caps the libraries already loaded.
 Without that, every worker kept one OpenBLAS thread spinning in ``sched_yield`` after each
-small matrix product, and two workers on two cores timed their policy calls 2-10x slower."""
+small matrix product, and two workers on two cores timed their policy calls 1.3-12x slower (median)."""
 from __future__ import annotations
 
 import multiprocessing

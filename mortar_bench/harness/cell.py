@@ -290,7 +290,7 @@ def timing_threads() -> int:
     """The most threads any native thread pool of this process starts (torch's, OpenMP's, a
     BLAS's): 1 wherever the harness times steps (:mod:`mortar_bench.parallel`). Recorded with the
     times because an extra thread spins after each call and takes a core from the next process:
-    a pool's workers once kept OpenBLAS at two threads, and their policy calls ran 2-10x slower."""
+    a pool's workers once kept OpenBLAS at two threads, and their policy calls ran 1.3-12x slower."""
     import torch
     from threadpoolctl import threadpool_info
 

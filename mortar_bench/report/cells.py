@@ -236,7 +236,7 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
     if unrecorded or several:
         note += (f" Of the {len(threaded)} cells behind this table, {unrecorded} were timed before the harness recorded "
                  f"its processes' thread pools and {several} with more than one thread: in a process pool such times "
-                 "can carry idle library threads spinning on the same cores (up to 10x on the policy call; "
+                 "can carry idle library threads spinning on the same cores (up to 12x on the policy call; "
                  "docs/harness.md, \"The committed grid\").")
     return ("\n".join(lines) + f"\n\nPaper (Isaac Sim, whole control step): {paper}; MORTAR's overhead 1.3 ms (17 %)."
             f"{note}\n")
