@@ -9,7 +9,10 @@ from pathlib import Path
 
 from mortar_bench.commands.common import UsageError, add_jobs, add_json, csv_list
 
-DEFAULT_CELLS = "results/cells"
+# A user's own cells go to a git-ignored folder: results/cells holds the committed grid, which
+# `make grid` writes explicitly, and a quick demo cell there would be pooled into its report.
+DEFAULT_OUT = "runs/cells"
+COMMITTED_CELLS = "results/cells"
 
 
 def cell_configs(args: argparse.Namespace) -> list:
@@ -103,7 +106,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     folder = Path(args.folder)
     if not folder.is_dir() or not any(folder.glob("*.json")):
         raise UsageError(f"no cell files in {folder}/; make them with `mortar-bench run` or `mortar-bench sweep`")
-    written = write_report(folder, Path(args.out))
+    written = write_report(folder, Path(args.out) if args.out else folder.parent)
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
@@ -121,7 +124,7 @@ def add_cell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="first pipeline seed (default: 0)")
     p.add_argument("--profile", default="quick", help=f"one of: {', '.join(PROFILES)} (default: quick)")
     p.add_argument("--fresh", action="store_true", help="ignore cached datasets, models and finished cells")
-    p.add_argument("--out", default=DEFAULT_CELLS, help=f"folder for the cell files (default: {DEFAULT_CELLS})")
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"folder for the cell files (default: {DEFAULT_OUT}, git-ignored)")
     p.add_argument("--cache", default=".cache/harness", help="folder of the content-keyed cache (default: .cache/harness)")
     add_jobs(p)
     add_json(p)
@@ -156,6 +159,9 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_sweep, seeds=3)
 
     p = sub.add_parser("report", help="results/REPORT.md and its plots from cell files")
-    p.add_argument("folder", nargs="?", default=DEFAULT_CELLS, help=f"folder of cell files (default: {DEFAULT_CELLS})")
-    p.add_argument("--out", default="results", help="folder for REPORT.md, cells.csv and plots/ (default: results)")
+    p.add_argument("folder", nargs="?", default=COMMITTED_CELLS,
+                   help=f"folder of cell files (default: {COMMITTED_CELLS}, the committed grid)")
+    p.add_argument("--out", default=None,
+                   help="folder for REPORT.md, cells.csv and plots/ (default: the cell folder's parent, "
+                        "e.g. results for results/cells)")
     p.set_defaults(func=cmd_report)

@@ -12,7 +12,6 @@ from mortar_bench.harness.cell import CellConfig, CellResult
 from mortar_bench.io import InputFileError, read_json, write_atomic
 
 FORMAT = "mortar-bench cell"
-DEFAULT_DIR = Path("results/cells")
 _EXPECTED = "a cell result written by `mortar-bench run` or `mortar-bench sweep`"
 _REMEDY = "Remake it with: mortar-bench run (or delete it and rerun the sweep)"
 

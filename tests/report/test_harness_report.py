@@ -2,6 +2,7 @@
 the plots, on hand-made cell files whose numbers are known."""
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -103,6 +104,25 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     assert {r["method"] for r in rows} == {"none", "safeexp", "mortar", "sham", "mortar-carry", "nm3", ""}
     for name in ("success.png", "repair_time.png"):
         assert (folder / "out" / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_report_writes_beside_its_cell_folder_unless_told_otherwise(folder, capsys):
+    assert main(["report", str(folder / "cells")]) == 0
+    assert (folder / "REPORT.md").is_file() and (folder / "cells.csv").is_file()
+    assert not (folder / "cells" / "REPORT.md").exists()
+
+
+def test_run_and_sweep_keep_a_users_cells_out_of_the_committed_grid():
+    from mortar_bench.cli import build_parser
+
+    parser = build_parser()
+    run = parser.parse_args(["run", "--task", "cube_stack"])
+    sweep = parser.parse_args(["sweep"])
+    report = parser.parse_args(["report"])
+    assert run.out == sweep.out == "runs/cells"
+    assert report.folder == "results/cells"
+    gitignore = (Path(__file__).parents[2] / ".gitignore").read_text().split()
+    assert "runs/" in gitignore
 
 
 def test_report_of_an_empty_folder_says_what_to_run(tmp_path, capsys):
