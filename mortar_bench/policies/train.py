@@ -153,6 +153,7 @@ class Run:
 def train(backend: str, task: str, algo: str, steps: int | None = None, seed: int = 0, n_envs: int | None = None,
           resume: bool = False, run_dir: str | Path | None = None, progress: bool = False) -> dict[str, Any]:
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
     from tqdm import tqdm
 
@@ -185,6 +186,9 @@ def train(backend: str, task: str, algo: str, steps: int | None = None, seed: in
             resumed_at.append(int(model.num_timesteps))
     else:
         model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **hp["model"])
+    # SB3's default logger makes an empty folder in the system's temp dir on every learn();
+    # the run's own progress.jsonl is the record, so its logger writes nowhere.
+    model.set_logger(Logger(folder=None, output_formats=[]))
     start = time.perf_counter()
     stop_at, confirm_at = hp.get("stop_at_success"), hp["confirm_success"]
     keep_best = bool(hp["keep_best"])

@@ -16,6 +16,17 @@ def tiny_run(tmp_path_factory):
     return train("mujoco", "point_reach", "ppo", steps=1024, n_envs=1, run_dir=tmp_path_factory.mktemp("run"))
 
 
+def test_training_leaves_no_sb3_log_folders_in_the_temp_dir(tmp_path, monkeypatch):
+    import tempfile
+
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    train("mujoco", "point_reach", "ppo", steps=256, n_envs=1, run_dir=tmp_path / "run")
+    assert list(temp.glob("SB3-*")) == []  # (torch may keep its own caches there)
+
+
 @pytest.fixture
 def temp_zoo(tmp_path, monkeypatch):
     monkeypatch.setattr(zoo, "ZOO", tmp_path / "zoo")
