@@ -8,6 +8,7 @@ from typing import Sequence
 
 from mortar_bench import __version__
 from mortar_bench.backends import BackendNotInstalledError, backend_entries
+from mortar_bench.commands import ceiling as ceiling_commands
 from mortar_bench.commands import harness as harness_commands
 from mortar_bench.commands.common import UsageError, add_jobs as _add_jobs, add_json as _add_json
 from mortar_bench.commands.common import positive_int as _positive_int
@@ -470,6 +471,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--folder", default="results/rq1", help="folder of BACKEND_TASK_{collect,fit}.json (default: results/rq1)")
     p.add_argument("--out", default="results/rq1.md", help="markdown file to write (default: results/rq1.md)")
     p.set_defaults(func=_cmd_rq1_report)
+    ceiling_commands.register(sub)
 
     p = sub.add_parser("train", help="train a PPO or TRPO controller (checkpointed, resumable)")
     _add_target(p, policy=False)

@@ -51,7 +51,7 @@ def _undecided_steps(task, observations: np.ndarray) -> np.ndarray:
     return np.flatnonzero(~fixed)
 
 
-def _finish(env, policy: Policy, obs: np.ndarray, seed: int,
+def finish_episode(env, policy: Policy, obs: np.ndarray, seed: int,
             snapshot_at: frozenset[int] = frozenset()) -> tuple[Episode, dict[int, tuple]]:
     """Run ``policy`` from ``obs`` (step ``env``'s current step) to the end of the episode,
     recording every pair, with a snapshot (and the policy's state) at each step of
@@ -77,7 +77,7 @@ def _base_episode(env, policy: Policy, seed: int, snapshot_at: set[int]) -> tupl
     """The policy alone from ``env.reset(seed)``, snapshotted at the steps of ``snapshot_at``."""
     reset_policy(policy, seed)
     obs, _ = env.reset(seed=seed)
-    return _finish(env, policy, obs, seed, frozenset(snapshot_at))
+    return finish_episode(env, policy, obs, seed, frozenset(snapshot_at))
 
 
 def branch_episodes(env, policy: Policy, seed: int, plan: BranchPlan, rng: np.random.Generator) -> list[Episode]:
@@ -98,7 +98,7 @@ def branch_episodes(env, policy: Policy, seed: int, plan: BranchPlan, rng: np.ra
             env.restore(snapshot)
             noisy = NoisyPolicy(copy.deepcopy(start_policy), plan.sigma, rng, env.action_space.low,
                                 env.action_space.high, dt=env.task.dt, window=(t, t + hold))
-            episodes.append(_finish(env, noisy, start_obs, seed)[0])
+            episodes.append(finish_episode(env, noisy, start_obs, seed)[0])
         env.discard(snapshot)
     return episodes
 
