@@ -26,8 +26,10 @@ def _row(result: dict[str, Any]) -> str:
     test = result["test_split_undecided_auc"]
     model = (_auc(result["model_auc"], result["model_auc_ci95"]) if result["model_on_these_pairs"]
              else "– (predictor not in this cache)")
+    plan = result["plan"]
     return (f"| {c['backend']} | {c['task']} | {c['policy'].removeprefix('zoo:').upper()} | {c['spec']} | "
-            f"{result['sigma']:.3g} | {result['pairs']} ({result['unsafe_pairs']} unsafe) | "
+            f"{result['sigma']:.3g} | {plan['episodes']} × {plan['points']} × {plan['resamples']} | "
+            f"{result['pairs']} ({result['unsafe_pairs']} unsafe) | "
             f"{result['ambiguous_pairs']:.0%} | {_auc(result['ceiling_auc'], result['ceiling_auc_ci95'])} | {model} | "
             f"{_auc(test.get('model'))} | {_auc(test.get('state_only'))} |")
 
@@ -37,16 +39,15 @@ def ceiling_table(folder: str | Path) -> str:
                          keys=("config", "ceiling_auc", "pairs")) for p in sorted(Path(folder).glob("*.json"))]
     if not results:
         return "No cells measured yet.\n"
-    plan = results[0]["plan"]
-    lines = [f"Undecided pairs of fresh noisy episodes of each cell's dataset recipe ({plan['episodes']} episodes, "
-             f"{plan['points']} undecided steps each), each finished {plan['resamples']} times with fresh noise "
-             "after the same action from a saved simulator state. *Ceiling*: the AUC of the share of safe finishes "
+    lines = ["Undecided pairs of fresh noisy episodes of each cell's dataset recipe (*plan*: episodes × undecided "
+             "steps per episode × finishes per step), each finished with fresh noise after the same action from a "
+             "saved simulator state. *Ceiling*: the AUC of the share of safe finishes "
              "at telling the recorded unsafe labels from the safe ones, an upper bound on what any M(s, a) reaches "
              "on these pairs; *ambiguous*: pairs whose finishes disagree. 95 % intervals resample whole episodes.",
              "",
-             "| backend | task | policy | spec | σ | pairs | ambiguous | ceiling AUC | M on these pairs | "
+             "| backend | task | policy | spec | σ | plan | pairs | ambiguous | ceiling AUC | M on these pairs | "
              "M, test split (undecided) | M(s), test split (undecided) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     lines += [_row(r) for r in results]
     finite = [r for r in results if math.isfinite(r["ceiling_auc"])]
     below = sum(r["ceiling_auc"] < UNDECIDED_AUC_GOAL for r in finite)

@@ -70,7 +70,7 @@ def test_the_table_counts_cells_whose_ceiling_misses_the_goal(tmp_path):
     for name, auc, ci in (("a", 0.95, [0.9, 0.99]), ("b", 0.86, [0.8, 0.93]), ("c", 0.7, [0.6, 0.8])):
         (tmp_path / f"{name}.json").write_text(json.dumps(result("cube_stack", auc, ci)))
     table = ceiling_table(tmp_path)
-    assert "| mujoco | cube_stack | PPO | strict | 0.4 | 120 (80 unsafe) | 40% | 0.700 [0.60, 0.80] |" in table
+    assert "| mujoco | cube_stack | PPO | strict | 0.4 | 60 × 2 × 12 | 120 (80 unsafe) | 40% | 0.700 [0.60, 0.80] |" in table
     assert "– (predictor not in this cache)" in table
     assert "Of 3 cells with both labels among their pairs, the ceiling is below the 0.90 goal on 2, and its whole interval on 1" in table
 
