@@ -32,7 +32,8 @@ def measure_cell(cell: dict[str, Any], cache: Path, episodes: int, plan, jobs: i
         scores = fast.predict(np.array([p.obs for p in pairs], np.float64), np.array([p.act for p in pairs], np.float64))
     undecided = pipeline["predictor"].get("rq1", {}).get("undecided", {})
     return {"format": "mortar-bench rq1 ceiling", "cell_id": cell["cell_id"], "config": config,
-            "code_version": code_version(), "machine": machine(), "sigma": pipeline["sigma"], "plan": {"episodes": episodes, "points": plan.points, "resamples": plan.resamples},
+            "code_version": code_version(), "machine": machine(), "sigma": pipeline["sigma"], "plan": {"episodes": episodes, "points": plan.points, "resamples": plan.resamples,
+                                                      "noise_memory": plan.noise_memory},
             "model_on_these_pairs": scores is not None,
             "test_split_undecided_auc": {name: undecided[name]["roc_auc"] for name in ("model", "state_only")
                                          if name in undecided},
@@ -52,7 +53,7 @@ def cmd_rq1_ceiling(args: argparse.Namespace) -> int:
             raise UsageError(f"cell {cell['cell_id']} has no fitted predictor (status {cell['status']}); "
                              "give cells that ran a MORTAR method")
     try:
-        plan = CeilingPlan(args.points, args.resamples)
+        plan = CeilingPlan(args.points, args.resamples, noise_memory=not args.no_noise_memory)
     except ValueError as err:
         raise UsageError(str(err)) from None
     written = []
@@ -81,6 +82,9 @@ def register(sub) -> None:
                    help="undecided steps per episode (default: 2; an episode's pairs share its label)")
     p.add_argument("--resamples", type=positive_int, default=12,
                    help="fresh-noise finishes from each step (default: 12)")
+    p.add_argument("--no-noise-memory", action="store_true",
+                   help="finishes forget the AR(1) noise state after the saved step's action (what the "
+                        "simulator's state and the action alone decide); use its own --out")
     p.add_argument("--cache", default=".cache/harness", help="the harness cache holding the cells' predictors "
                                                              "(default: .cache/harness)")
     p.add_argument("--out", default=DEFAULT_OUT, help=f"folder for one JSON per cell; the table goes to "

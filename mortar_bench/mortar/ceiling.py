@@ -29,14 +29,33 @@ CHUNK = 2  # episodes per worker task (each with its resampled finishes)
 
 @dataclass(frozen=True)
 class CeilingPlan:
-    """``points`` undecided steps per episode, each finished ``resamples`` times."""
+    """``points`` undecided steps per episode, each finished ``resamples`` times. Without
+    ``noise_memory`` a finish's noise forgets the AR(1) state after the saved step's action:
+    the ceiling then knows the simulator's state and the action but not the noise to come,
+    which M sees only through a − π(s); the two ceilings apart say how much of the outcome
+    rides on that memory."""
 
     points: int = 4
     resamples: int = 16
+    noise_memory: bool = True
 
     def __post_init__(self) -> None:
         if self.points < 1 or self.resamples < 2:
             raise ValueError(f"a ceiling plan needs points >= 1 and resamples >= 2; got {self}")
+
+
+class ForgetfulAfterFirst:
+    """``noisy`` whose AR(1) noise restarts from a fresh N(0, σ²) draw after its first action."""
+
+    def __init__(self, noisy: NoisyPolicy) -> None:
+        self.noisy, self.first = noisy, True
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        action = self.noisy(obs)
+        if self.first:
+            self.noisy.noise = self.noisy.rng.normal(0.0, self.noisy.sigma, self.noisy.low.shape)
+            self.first = False
+        return action
 
 
 @dataclass(frozen=True)
@@ -82,7 +101,7 @@ def resampled_pairs(env, policy: Policy, spec: str, sigma: float, seed: int, noi
             env.restore(snapshot)
             finish = copy.deepcopy(noisy)
             finish.rng = np.random.default_rng([noise_seed, seed, t, k])  # a fresh future, the same action now
-            episode, _ = finish_episode(env, finish, obs, seed)
+            episode, _ = finish_episode(env, finish if plan.noise_memory else ForgetfulAfterFirst(finish), obs, seed)
             if not np.array_equal(episode.act[0], base.act[t]):
                 raise RuntimeError(f"episode {seed}, step {t}: the resampled finish changed the action itself")
             finishes.append(episode.robustness[spec] > 0)

@@ -28,7 +28,8 @@ def _row(result: dict[str, Any]) -> str:
              else "– (predictor not in this cache)")
     plan = result["plan"]
     return (f"| {c['backend']} | {c['task']} | {c['policy'].removeprefix('zoo:').upper()} | {c['spec']} | "
-            f"{result['sigma']:.3g} | {plan['episodes']} × {plan['points']} × {plan['resamples']} | "
+            f"{result['sigma']:.3g} | {plan['episodes']} × {plan['points']} × {plan['resamples']}"
+            f"{'' if plan.get('noise_memory', True) else ', noise forgotten'} | "
             f"{result['pairs']} ({result['unsafe_pairs']} unsafe) | "
             f"{result['ambiguous_pairs']:.0%} | {_auc(result['ceiling_auc'], result['ceiling_auc_ci95'])} | {model} | "
             f"{_auc(test.get('model'))} | {_auc(test.get('state_only'))} |")

@@ -42,6 +42,21 @@ def test_noisy_finishes_differ_after_the_same_action(env):
     assert [p.p_safe for p in again] == [p.p_safe for p in pairs]  # seeded: it repeats
 
 
+def test_a_forgetful_finish_keeps_the_first_action_and_redraws_the_noise_after_it():
+    from mortar_bench.mortar.ceiling import ForgetfulAfterFirst
+    from mortar_bench.mortar.collect import NoisyPolicy
+
+    def noisy():  # correlation far beyond the horizon: with memory the noise never changes
+        return NoisyPolicy(lambda obs: np.zeros(3), 0.5, np.random.default_rng(0), -5 * np.ones(3), 5 * np.ones(3),
+                           correlation=1e12)
+
+    remembering, forgetting = noisy(), ForgetfulAfterFirst(noisy())
+    first = remembering(None)
+    np.testing.assert_array_equal(forgetting(None), first)
+    np.testing.assert_allclose(remembering(None), first, atol=1e-6)
+    assert np.abs(forgetting(None) - first).max() > 0.05
+
+
 def _pairs(safe, p_safe, per_episode=2):
     return [ResampledPair(np.zeros(2), np.zeros(1), s, p, i // per_episode) for i, (s, p) in enumerate(zip(safe, p_safe))]
 
