@@ -50,14 +50,20 @@ def ceiling_table(folder: str | Path) -> str:
              "M, test split (undecided) | M(s), test split (undecided) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     lines += [_row(r) for r in results]
-    finite = [r for r in results if math.isfinite(r["ceiling_auc"])]
-    below = sum(r["ceiling_auc"] < UNDECIDED_AUC_GOAL for r in finite)
-    surely = sum(math.isfinite(r["ceiling_auc_ci95"][1]) and r["ceiling_auc_ci95"][1] < UNDECIDED_AUC_GOAL
-                 for r in finite)
-    lines += ["", f"Of {len(finite)} cells with both labels among their pairs, the ceiling is below the "
-                  f"{UNDECIDED_AUC_GOAL:.2f} goal on {below}, and its whole interval on {surely}: there no "
-                  "predictor of (s, a) reaches the goal (a finite number of finishes lowers the estimate "
-                  "a little, so these counts lean high)."]
+    bounds = [r for r in results if r.get("plan", {}).get("noise_memory", True)]
+    finite = [r for r in bounds if math.isfinite(r["ceiling_auc"])]
+    if finite:
+        below = sum(r["ceiling_auc"] < UNDECIDED_AUC_GOAL for r in finite)
+        surely = sum(math.isfinite(r["ceiling_auc_ci95"][1]) and r["ceiling_auc_ci95"][1] < UNDECIDED_AUC_GOAL
+                     for r in finite)
+        lines += ["", f"Of {len(finite)} cells with both labels among their pairs, the ceiling is below the "
+                      f"{UNDECIDED_AUC_GOAL:.2f} goal on {below}, and its whole interval on {surely}: there no "
+                      "predictor of (s, a) reaches the goal (a finite number of finishes lowers the estimate "
+                      "a little, so these counts lean high)."]
+    if len(bounds) < len(results):
+        lines += ["", "Rows with the noise forgotten bound nothing: M sees the action, which carries the noise "
+                      "state; beside the ceiling with the noise kept (same pairs) they say how much of it rides "
+                      "on the noise still to come."]
     return "\n".join(lines) + "\n"
 
 

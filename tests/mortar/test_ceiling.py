@@ -88,6 +88,12 @@ def test_the_table_counts_cells_whose_ceiling_misses_the_goal(tmp_path):
     assert "| mujoco | cube_stack | PPO | strict | 0.4 | 60 × 2 × 12 | 120 (80 unsafe) | 40% | 0.700 [0.60, 0.80] |" in table
     assert "– (predictor not in this cache)" in table
     assert "Of 3 cells with both labels among their pairs, the ceiling is below the 0.90 goal on 2, and its whole interval on 1" in table
+    assert "bound nothing" not in table
+    forgotten = result("cube_stack", 0.5, [0.4, 0.6])
+    forgotten["plan"]["noise_memory"] = False
+    (tmp_path / "d.json").write_text(json.dumps(forgotten))
+    table = ceiling_table(tmp_path)  # a forgotten-noise row is no bound: the counts stay, a note says why
+    assert "60 × 2 × 12, noise forgotten" in table and "Of 3 cells" in table and "bound nothing" in table
 
 
 def test_bad_plans_and_cells_without_a_predictor_are_usage_errors(tmp_path, capsys):
