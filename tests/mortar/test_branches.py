@@ -12,12 +12,6 @@ from mortar_bench.rollout import Episode, run_episode
 pytest.importorskip("mujoco")
 
 
-@pytest.fixture(scope="module")
-def env():
-    e = MortarEnv("point_reach", backend="mujoco")
-    yield e
-    e.close()
-
 
 def test_noise_free_branches_replay_the_base_episode(env):
     """σ = 0: every branch is the policy alone from a restored state, so it must end exactly

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from mortar_bench.cli import main
-from mortar_bench.env import MortarEnv
 from mortar_bench.mortar.ceiling import CeilingPlan, ResampledPair, ceiling_metrics, resampled_pairs
 from mortar_bench.mortar.diagnostics import decided
 from mortar_bench.policies import make_policy
@@ -13,12 +12,6 @@ from mortar_bench.report.ceiling import ceiling_table
 
 pytest.importorskip("mujoco")
 
-
-@pytest.fixture(scope="module")
-def env():
-    e = MortarEnv("point_reach", backend="mujoco")
-    yield e
-    e.close()
 
 
 def test_noise_free_finishes_end_as_the_recorded_episode(env):
