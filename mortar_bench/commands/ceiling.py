@@ -16,7 +16,8 @@ DEFAULT_OUT = "results/rq1/ceiling"
 
 def measure_cell(cell: dict[str, Any], cache: Path, episodes: int, plan, jobs: int, progress: bool) -> dict[str, Any]:
     """The ceiling on resampled pairs of the cell's dataset recipe, with the cell's M beside it
-    when its predictor is in ``cache`` (cells made on another machine have theirs there)."""
+    when its predictor is in ``cache`` (a cell made on another machine left its predictor in
+    that machine's cache: the ceiling is measured all the same)."""
     from mortar_bench.harness.cell import machine
     from mortar_bench.mortar.ceiling import ceiling_metrics, run_resampling
     from mortar_bench.mortar.collect import code_version
@@ -31,9 +32,10 @@ def measure_cell(cell: dict[str, Any], cache: Path, episodes: int, plan, jobs: i
         fast = TrainedPredictor.load(predictor_file).fast()
         scores = fast.predict(np.array([p.obs for p in pairs], np.float64), np.array([p.act for p in pairs], np.float64))
     undecided = pipeline["predictor"].get("rq1", {}).get("undecided", {})
+    plan_record = {"episodes": episodes, "points": plan.points, "resamples": plan.resamples,
+                   "noise_memory": plan.noise_memory}
     return {"format": "mortar-bench rq1 ceiling", "cell_id": cell["cell_id"], "config": config,
-            "code_version": code_version(), "machine": machine(), "sigma": pipeline["sigma"], "plan": {"episodes": episodes, "points": plan.points, "resamples": plan.resamples,
-                                                      "noise_memory": plan.noise_memory},
+            "code_version": code_version(), "machine": machine(), "sigma": pipeline["sigma"], "plan": plan_record,
             "model_on_these_pairs": scores is not None,
             "test_split_undecided_auc": {name: undecided[name]["roc_auc"] for name in ("model", "state_only")
                                          if name in undecided},
