@@ -35,8 +35,8 @@ class CeilingPlan:
     which M sees only through a − π(s); the two ceilings apart say how much of the outcome
     rides on that memory."""
 
-    points: int = 4
-    resamples: int = 16
+    points: int = 2
+    resamples: int = 12
     noise_memory: bool = True
 
     def __post_init__(self) -> None:
