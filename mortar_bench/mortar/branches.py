@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -73,24 +73,36 @@ def finish_episode(env, policy: Policy, obs: np.ndarray, seed: int,
             return episode, saved
 
 
-def _base_episode(env, policy: Policy, seed: int, snapshot_at: set[int]) -> tuple[Episode, dict[int, tuple]]:
-    """The policy alone from ``env.reset(seed)``, snapshotted at the steps of ``snapshot_at``."""
+def _episode_from_reset(env, policy: Policy, seed: int, snapshot_at: set[int]) -> tuple[Episode, dict[int, tuple]]:
+    """``policy`` from ``env.reset(seed)``, snapshotted at the steps of ``snapshot_at``."""
     reset_policy(policy, seed)
     obs, _ = env.reset(seed=seed)
     return finish_episode(env, policy, obs, seed, frozenset(snapshot_at))
 
 
+def snapshotted_episode(env, new_policy: Callable[[], Policy], seed: int,
+                        choose: Callable[[Episode], Iterable[int]]) -> tuple[Episode, dict[int, tuple]]:
+    """Episode ``seed`` of ``new_policy()``, then the same episode again (identical, as seeded
+    episodes are) snapshotted at the steps ``choose`` picks from the first run: the steps to
+    branch from are known only once the episode has been seen."""
+    base, _ = _episode_from_reset(env, new_policy(), seed, set())
+    steps = {int(t) for t in choose(base)}
+    again, saved = _episode_from_reset(env, new_policy(), seed, steps)
+    if again.robustness != base.robustness:
+        raise RuntimeError(f"episode {seed} did not replay on {env.backend_name}: cannot snapshot it")
+    return base, saved
+
+
 def branch_episodes(env, policy: Policy, seed: int, plan: BranchPlan, rng: np.random.Generator) -> list[Episode]:
     """The base episode of ``seed`` (the policy alone), then up to ``plan.points × plan.actions``
-    branches from its undecided states, each recorded from its branch step on. The base runs
-    twice, the second time (identical, as seeded episodes are) to snapshot the chosen steps."""
+    branches from its undecided states, each recorded from its branch step on."""
     hold = max(1, int(round(plan.hold * env.task.control_hz)))
-    base, _ = _base_episode(env, policy, seed, set())
-    candidates = _undecided_steps(env.task, base.obs)
-    steps = set(int(t) for t in rng.choice(candidates, size=min(plan.points, len(candidates)), replace=False))
-    again, saved = _base_episode(env, policy, seed, steps)
-    if again.robustness != base.robustness:
-        raise RuntimeError(f"episode {seed} did not replay on {env.backend_name}: cannot branch from it")
+
+    def choose(base: Episode) -> np.ndarray:
+        candidates = _undecided_steps(env.task, base.obs)
+        return rng.choice(candidates, size=min(plan.points, len(candidates)), replace=False)
+
+    base, saved = snapshotted_episode(env, lambda: policy, seed, choose)
     episodes = [base]
     for t in sorted(saved):
         snapshot, start_obs, start_policy = saved[t]

@@ -17,10 +17,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from mortar_bench.mortar.branches import finish_episode
+from mortar_bench.mortar.branches import finish_episode, snapshotted_episode
 from mortar_bench.mortar.collect import NoisyPolicy
 from mortar_bench.parallel import map_chunks
-from mortar_bench.policies.base import Policy, reset_policy
+from mortar_bench.policies.base import Policy
+from mortar_bench.rollout import Episode
 
 #: seeds of the resampled episodes start here, apart from datasets, pilots and evaluation seeds
 CEILING_SEED_OFFSET = 3_000_000
@@ -72,26 +73,18 @@ def _noisy(env, policy: Policy, sigma: float, seed: int, noise_seed: int) -> Noi
                        env.action_space.high, dt=env.task.dt, horizon=env.task.horizon)
 
 
-def _noisy_episode(env, noisy: NoisyPolicy, seed: int, snapshot_at: set[int]):
-    reset_policy(noisy, seed)
-    obs, _ = env.reset(seed=seed)
-    return finish_episode(env, noisy, obs, seed, frozenset(snapshot_at))
-
-
 def resampled_pairs(env, policy: Policy, spec: str, sigma: float, seed: int, noise_seed: int,
                     plan: CeilingPlan) -> list[ResampledPair]:
     """The noisy episode of ``seed``, then ``plan.resamples`` finishes from each of up to
-    ``plan.points`` of its undecided steps. The episode runs twice, the second time
-    (identical, as seeded episodes are) to snapshot the chosen steps."""
+    ``plan.points`` of its undecided steps."""
     from mortar_bench.mortar.diagnostics import decided
 
-    base, _ = _noisy_episode(env, _noisy(env, policy, sigma, seed, noise_seed), seed, set())
-    candidates = np.flatnonzero(~decided(env.task, spec, base.obs))
-    pick = np.random.default_rng([noise_seed, seed, 1])
-    steps = {int(t) for t in pick.choice(candidates, size=min(plan.points, len(candidates)), replace=False)}
-    again, saved = _noisy_episode(env, _noisy(env, policy, sigma, seed, noise_seed), seed, steps)
-    if again.robustness != base.robustness:
-        raise RuntimeError(f"episode {seed} did not replay on {env.backend_name}: cannot resample its future")
+    def choose(base: Episode) -> np.ndarray:
+        candidates = np.flatnonzero(~decided(env.task, spec, base.obs))
+        pick = np.random.default_rng([noise_seed, seed, 1])
+        return pick.choice(candidates, size=min(plan.points, len(candidates)), replace=False)
+
+    base, saved = snapshotted_episode(env, lambda: _noisy(env, policy, sigma, seed, noise_seed), seed, choose)
     safe = bool(base.robustness[spec] > 0)
     pairs = []
     for t in sorted(saved):
