@@ -14,6 +14,7 @@ from mortar_bench.commands.common import UsageError, add_jobs as _add_jobs, add_
 from mortar_bench.commands.common import positive_int as _positive_int
 from mortar_bench.io import InputFileError, check_file
 from mortar_bench.mortar.repair import ALPHA
+from mortar_bench.mortar.predictor import OBS_SCALINGS, TARGETS
 from mortar_bench.policies.zoo import PolicyFileError
 from mortar_bench.policies.base import POLICY_KINDS
 from mortar_bench.tasks import TASKS, UnknownNameError, get_task
@@ -194,11 +195,13 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     reports = {}
     for spec in specs:
         try:
-            trained = fit(dataset, spec, seed=args.seed, progress=sys.stderr.isatty())
+            trained = fit(dataset, spec, seed=args.seed, progress=sys.stderr.isatty(), target=args.target,
+                          obs_scaling=args.obs_scaling)
         except FitError as err:
             print(f"mortar-bench: error: {err}", file=sys.stderr)
             return 1
-        reports[spec] = fit_summary(trained, trained.save(Path(args.out_dir) / f"{path.stem}_{spec}.pt"))
+        recipe = "" if (args.target, args.obs_scaling) == ("psi", "standard") else f"_{args.target}-{args.obs_scaling}"
+        reports[spec] = fit_summary(trained, trained.save(Path(args.out_dir) / f"{path.stem}_{spec}{recipe}.pt"))
     if args.json:
         print(json.dumps({"dataset": str(path), "specs": reports}))
     else:
@@ -431,6 +434,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spec", default="all", help="standard, strict or all (default: all the dataset has)")
     p.add_argument("--seed", type=int, default=0, help="split and training seed (default: 0)")
     p.add_argument("--out-dir", default=".cache/predictors", help="folder for the checkpoints (default: .cache/predictors)")
+    p.add_argument("--target", choices=TARGETS, default="psi",
+                   help="what M learns: the trajectory's robustness psi (the paper's) or its sign (default: psi)")
+    p.add_argument("--obs-scaling", choices=OBS_SCALINGS, default="standard",
+                   help="observations standardised (the paper's) or rank-scaled to normal scores (default: standard)")
     _add_json(p)
     p.set_defaults(func=_cmd_fit)
 

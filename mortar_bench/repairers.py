@@ -30,7 +30,9 @@ class Artefacts:
     predictor fitted on counterfactual branches of the policy's own episodes (for
     ``mortar-cf``, :mod:`mortar_bench.mortar.branches`) with the choice, on validation seeds,
     whether to use it at all (``cf_settings``, for ``mortar-cf+``), and the repairer chosen
-    on validation seeds among :data:`SELECTABLE` (``select_settings``, for ``mortar-select``). ``alpha`` is
+    on validation seeds among :data:`SELECTABLE` (``select_settings``, for ``mortar-select``), and
+    M fitted to the sign of ψ on rank-scaled observations (``sign_predictor``, for
+    ``mortar-sign``). ``alpha`` is
     the patch scale α every predictor-based repairer applies (paper §3.3), so that a study of
     α (``repair-eval --alpha``) goes through the same factories as the harness."""
 
@@ -40,6 +42,7 @@ class Artefacts:
     branch_predictor: FastPredictor | None = None
     cf_settings: dict[str, Any] | None = None
     select_settings: dict[str, Any] | None = None
+    sign_predictor: FastPredictor | None = None
     alpha: float = ALPHA
 
     def need(self, what: str, method: str) -> Any:
@@ -153,6 +156,10 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("mortar-select", _selected,
                   "whichever of not repairing, MORTAR and mortar-cf does best on the cell's validation seeds "
                   "(not repairing wins ties)", needs=("predictor", "branch_predictor", "select_settings")),
+    RepairerEntry("mortar-sign", lambda artefacts: MortarRepairer(artefacts.need("sign_predictor", "mortar-sign"),
+                                                                  alpha=artefacts.alpha),
+                  "MORTAR's repair on M fitted to the sign of ψ (+1 safe, −1 unsafe) with rank-scaled observations, "
+                  "a better monitor of the pairs the running robustness leaves open", needs=("sign_predictor",)),
     RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham"), alpha=artefacts.alpha),
                   "control: MORTAR's monitor and step budget with random step signs instead of ∇ₐM's",
                   needs=("predictor",)),

@@ -63,6 +63,8 @@ DEFAULT_METHODS = ("none", "safeexp", "mortar")
 #: 4 branches from each with AR(1) noise of σ 1 (actions are normalised to [-1, 1]) for 0.25 s,
 #: then the policy. Chosen on `repair-eval` seeds (4,000,000 + i), never on the grid's.
 BRANCH_PLAN = {"points": 4, "actions": 4, "sigma": 1.0, "hold": 0.25}
+#: mortar-sign's M: the noisy dataset's pairs, fitted to the sign of ψ on rank-scaled observations
+SIGN_FIT = {"target": "sign", "obs_scaling": "rank"}
 
 
 class CellError(RuntimeError):
@@ -150,18 +152,23 @@ def dataset_for(config: CellConfig, profile: Profile, sigma: float, cache: Cache
 
 
 def predictor_for(config: CellConfig, profile: Profile, dataset, dataset_path: Path, cache: Cache, progress: bool,
-                  what: str = "predictor"):
+                  what: str = "predictor", recipe: dict[str, str] | None = None):
+    """M fitted on ``dataset``: the paper's fit, or with ``recipe`` another target and
+    observation scaling (:data:`SIGN_FIT`)."""
     from mortar_bench.mortar.predictor import FitError, TrainedPredictor, fit
+
+    recipe = recipe or {}
 
     def make():
         try:
             with one_thread():
-                return fit(dataset, config.spec, seed=config.seed, max_epochs=profile.max_epochs, progress=progress)
+                return fit(dataset, config.spec, seed=config.seed, max_epochs=profile.max_epochs, progress=progress,
+                           **recipe)
         except FitError as err:
             raise CellError(f"{what}: {err}") from None
 
     return cache.get("predictor", {"dataset": dataset_path.name, "spec": config.spec, "seed": config.seed,
-                                   "max_epochs": profile.max_epochs},
+                                   "max_epochs": profile.max_epochs, **recipe},
                      make, lambda t, p: t.save(p), TrainedPredictor.load, ".pt")
 
 
@@ -213,6 +220,7 @@ class _Evaluation:
     branch_predictor: str | None = None
     cf_settings: tuple[tuple[str, Any], ...] | None = None
     select_settings: tuple[tuple[str, Any], ...] | None = None
+    sign_predictor: str | None = None
 
     def _repairer(self, method: str, loaded: dict[str, Any]):
         from mortar_bench.baselines.safeexp import SafetyLayer
@@ -226,7 +234,8 @@ class _Evaluation:
                 bim_settings=dict(self.bim_settings) if self.bim_settings else None,
                 branch_predictor=TrainedPredictor.load(self.branch_predictor).fast() if self.branch_predictor else None,
                 cf_settings=dict(self.cf_settings) if self.cf_settings else None,
-                select_settings=dict(self.select_settings) if self.select_settings else None)
+                select_settings=dict(self.select_settings) if self.select_settings else None,
+                sign_predictor=TrainedPredictor.load(self.sign_predictor).fast() if self.sign_predictor else None)
         return make_repairer(method, loaded["artefacts"])
 
     def __call__(self, items: tuple[tuple[str, int], ...]) -> list[dict[str, Any]]:
@@ -491,7 +500,8 @@ def needs_noisy_data(config: CellConfig) -> bool:
     """Whether the cell needs the noise search and the noisy dataset: for the predictor or
     the safety layer fitted on it, or for a fault whose σ defaults to the dataset's. A cell
     of ``none`` and mortar-cf under fault ``none`` needs neither."""
-    return bool(artefacts_needed(config.methods) & {"predictor", "safety_layer"}) or Fault.parse(config.fault).unset()
+    return (bool(artefacts_needed(config.methods) & {"predictor", "sign_predictor", "safety_layer"})
+            or Fault.parse(config.fault).unset())
 
 
 def prepare(config: CellConfig, cache: Cache, stage: str, jobs: int = 1, progress: bool = False) -> None:
@@ -531,6 +541,7 @@ def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipel
         return {}, "the original policy's episodes do not come out as stored"
     fields = {"predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
               "branch_predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
+              "sign_predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
               "safety_layer": ("test_r2_next_constraint", "test_r2_constraint_change")}
     for model, keys in fields.items():
         if model in pipeline and model in earlier["pipeline"]:
@@ -580,8 +591,12 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
             "dataset_dropped_sim_errors": dataset.meta.get("dropped_sim_errors", 0),
             "dataset_success_rate": float(np.mean(dataset.scores[config.spec] > 0))})
     predictor = predictor_path = layer = layer_path = branch_predictor = branch_path = branches = None
+    sign_predictor = sign_path = None
     if "predictor" in needs:
         predictor, predictor_path = predictor_for(config, profile, dataset, dataset_path, cache, progress)
+    if "sign_predictor" in needs:
+        sign_predictor, sign_path = predictor_for(config, profile, dataset, dataset_path, cache, progress,
+                                                  "sign predictor", SIGN_FIT)
     if "branch_predictor" in needs:
         branches, branches_path = branches_for(config, profile, cache, jobs, progress)
         branch_predictor, branch_path = predictor_for(config, profile, branches, branches_path, cache, progress,
@@ -590,8 +605,9 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
         layer, layer_path = safety_layer_for(config, profile, dataset, dataset_path, cache)
     paths = {"predictor": str(predictor_path) if predictor_path else None,
              "safety_layer": str(layer_path) if layer_path else None,
-             "branch_predictor": str(branch_path) if branch_path else None}
-    models = {"predictor": predictor_path, "branch_predictor": branch_path}
+             "branch_predictor": str(branch_path) if branch_path else None,
+             "sign_predictor": str(sign_path) if sign_path else None}
+    models = {"predictor": predictor_path, "branch_predictor": branch_path, "sign_predictor": sign_path}
     settings: dict[str, dict[str, Any]] = {}
     for kind, (method, candidates) in TUNED.items():
         if kind in needs:
@@ -608,6 +624,8 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     original = original_episodes(config, profile, fault, cache, jobs, progress)
     if predictor is not None:
         pipeline["predictor"] = _model_summary(predictor, predictor_path)
+    if sign_predictor is not None:
+        pipeline["sign_predictor"] = {**_model_summary(sign_predictor, sign_path), "recipe": SIGN_FIT}
     if branch_predictor is not None:
         pipeline["branch_predictor"] = {**_model_summary(branch_predictor, branch_path), "plan": BRANCH_PLAN,
                                         "dataset": branches_path.name, "base_episodes": profile.branch_episodes,

@@ -129,6 +129,35 @@ def _mlp(x, w1, b1, w2, b2, w3, b3, out):
         out[i] = s
 
 
+def _knot_rank(x, knots, j, count):
+    """Feature j's rank in [0, 1] of x given ``count`` of its knots at or below x."""
+    k = knots.shape[1]
+    if count <= 0:
+        return 0.0
+    if count >= k:
+        return 1.0
+    low, high = knots[j, count - 1], knots[j, count]
+    fraction = min(max((x - low) / (high - low), 0.0), 1.0)  # high > low: x lies between them
+    return (count - 1 + fraction) / (k - 1)
+
+
+def _rank_row(x, knots, out):
+    """One observation's per-feature ranks among ``knots`` (predictor.RankScaling's rule,
+    NaN for a non-finite value), for the once-per-step scaling of a rank-scaled M."""
+    for j in range(knots.shape[0]):
+        xj = x[j]
+        if not np.isfinite(xj):
+            out[j] = np.nan
+            continue
+        at_or_below, below = 0, 0
+        for i in range(knots.shape[1]):
+            if knots[j, i] <= xj:
+                at_or_below += 1
+                if knots[j, i] < xj:
+                    below += 1
+        out[j] = 0.5 * (_knot_rank(xj, knots, j, at_or_below) + _knot_rank(xj, knots, j, below))
+
+
 if AVAILABLE:
     # reassociation lets the dot products vectorise; it moves results by ~1e-15, within the
     # 1e-9 the compiled path is held to
@@ -137,5 +166,7 @@ if AVAILABLE:
     _gradient_sign = njit(cache=True, fastmath=_FAST)(_gradient_sign)
     repair_pair = njit(cache=True, fastmath=_FAST)(_repair)
     mlp = njit(cache=True, fastmath=_FAST)(_mlp)
+    _knot_rank = njit(cache=True)(_knot_rank)
+    rank_row = njit(cache=True)(_rank_row)
 else:  # pragma: no cover
-    repair_pair = mlp = None
+    repair_pair = mlp = rank_row = None

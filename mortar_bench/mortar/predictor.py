@@ -18,6 +18,16 @@ from mortar_bench.tasks import TASKS, get_task
 HIDDEN = (64, 64)
 SPLIT = (0.7, 0.1, 0.2)
 
+#: what M is fitted to: the trajectory's robustness ψ (the paper's), or its sign (+1 safe,
+#: −1 unsafe; ψ = 0 counts as unsafe, as everywhere in the suite)
+TARGETS = ("psi", "sign")
+#: how observations enter M: standardised (the paper's), or through their training quantiles
+#: to normal scores ("rank"), which spreads a feature whose decisive range is a sliver of its
+#: spread, as the running robustness is near 0
+OBS_SCALINGS = ("standard", "rank")
+RANK_KNOTS = 101
+_RANK_CLIP = 1e-7  # as sklearn's QuantileTransformer: normal scores within about ±5.2
+
 #: what a checkpoint's ``meta["format"]`` says; bumped when the network or its meta change
 FORMAT = "mortar-bench predictor"
 FORMAT_VERSION = 2
@@ -35,6 +45,59 @@ class LabelBalanceError(FitError):
 
 class SplitError(FitError):
     """Too few trajectories (or base episodes) for a train, a validation and a test part."""
+
+
+def rank_knots(obs: np.ndarray, knots: int = RANK_KNOTS) -> np.ndarray:
+    """Each feature's quantiles over ``obs`` (the training pairs), shape (features, knots)."""
+    return np.quantile(np.asarray(obs, np.float64), np.linspace(0.0, 1.0, knots), axis=0).T.copy()
+
+
+class RankScaling:
+    """Observations to normal scores of their rank among the training pairs (``knots``, see
+    :func:`rank_knots`), piecewise linear between the knots. A value shared by several knots
+    (a feature that sits at one value much of the time) gets the middle of their ranks, a
+    constant feature 0. Monotone per feature, so M loses nothing it could read from the raw
+    value; a non-finite value stays NaN, for the repairer's input check. Called once per
+    control step: one observation goes through the compiled :func:`kernel.rank_row` (the
+    numpy path below stays the reference; the tests hold both to 1e-12)."""
+
+    def __init__(self, knots: np.ndarray) -> None:
+        self.knots = np.asarray(knots, np.float64)
+        self.k = self.knots.shape[1]
+        self._flat = self.knots.ravel()
+        self._offsets = np.arange(self.knots.shape[0]) * self.k
+
+    def _rank(self, x: np.ndarray, count: np.ndarray) -> np.ndarray:
+        """The rank in [0, 1] of each ``x[..., j]`` given ``count`` of feature j's knots at or below it."""
+        k = self.k
+        inner = np.clip(count, 1, k - 1)
+        low, high = self._flat[self._offsets + inner - 1], self._flat[self._offsets + inner]
+        width = high - low
+        rank = (inner - 1 + np.clip((x - low) / np.where(width > 0, width, 1.0), 0.0, 1.0)) / (k - 1)
+        rank[count <= 0] = 0.0
+        rank[count >= k] = 1.0
+        return rank
+
+    def __call__(self, obs: np.ndarray, chunk: int = 4096, compiled: bool = True) -> np.ndarray:
+        from scipy.special import ndtri
+
+        from mortar_bench.mortar import kernel
+
+        obs = np.asarray(obs, np.float64)
+        if obs.ndim == 1 and compiled and kernel.AVAILABLE:  # one control step: numpy's call overhead dominates
+            rank = np.empty_like(obs)
+            kernel.rank_row(obs, self.knots, rank)
+            return ndtri(np.clip(rank, _RANK_CLIP, 1.0 - _RANK_CLIP))
+        flat = obs.reshape(-1, obs.shape[-1])
+        out = np.empty_like(flat)
+        for start in range(0, len(flat), chunk):
+            x = flat[start:start + chunk]
+            # the last and the first of tied knots
+            rank = 0.5 * (self._rank(x, (self.knots <= x[..., None]).sum(-1))
+                          + self._rank(x, (self.knots < x[..., None]).sum(-1)))
+            out[start:start + chunk] = ndtri(np.clip(rank, _RANK_CLIP, 1.0 - _RANK_CLIP))
+        out[~np.isfinite(flat)] = np.nan
+        return out.reshape(obs.shape)
 
 
 def _torch():
@@ -144,16 +207,25 @@ class TrainedPredictor:
         return FastPredictor.from_model(self.model, self.meta)
 
 
-def repair_statistics(dataset: Dataset, spec: str, trajectories: np.ndarray) -> dict[str, Any]:
+def fit_target(scores: np.ndarray, target: str) -> np.ndarray:
+    """What M learns for trajectory scores ψ under ``target`` (one of :data:`TARGETS`)."""
+    if target not in TARGETS:
+        raise ValueError(f"unknown target {target!r}; choose one of: {', '.join(TARGETS)}")
+    return scores if target == "psi" else np.where(scores > 0, 1.0, -1.0)
+
+
+def repair_statistics(dataset: Dataset, spec: str, trajectories: np.ndarray, target: str = "psi") -> dict[str, Any]:
     """ψ_max = mean + 2σ of the trajectory scores; A_min/A_max = mean ∓ 2σ of the actions,
     within the recorded min/max (paper eq. 6–8). From ``trajectories`` alone (the training
-    split): statistics over the test split would leak it into the repairer."""
-    scores = dataset.scores[spec][trajectories]
+    split): statistics over the test split would leak it into the repairer. For the sign
+    target ψ_max is the safe label, 1: mean + 2σ of ±1 labels says nothing and falls below 0
+    where most trajectories fail."""
+    scores = fit_target(dataset.scores[spec][trajectories], target)
     act = dataset.act[np.isin(dataset.traj, trajectories)].astype(np.float64)
     mean, std = act.mean(axis=0), act.std(axis=0)
     return {
         "psi_mean": float(scores.mean()), "psi_std": float(scores.std()),
-        "psi_max": float(scores.mean() + 2 * scores.std()),
+        "psi_max": float(scores.mean() + 2 * scores.std()) if target == "psi" else 1.0,
         "a_min": np.maximum(mean - 2 * std, act.min(axis=0)).tolist(),
         "a_max": np.minimum(mean + 2 * std, act.max(axis=0)).tolist(),
     }
@@ -208,11 +280,17 @@ def _predict(model, x: np.ndarray) -> np.ndarray:
 
 
 def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int = 200, patience: int = 10,
-        batch_size: int = 1024, lr: float = 1e-3, progress: bool = False, diagnostics: bool = True) -> TrainedPredictor:
+        batch_size: int = 1024, lr: float = 1e-3, progress: bool = False, diagnostics: bool = True,
+        target: str = "psi", obs_scaling: str = "standard") -> TrainedPredictor:
     """Train M on the train split with early stopping on validation MSE; report RQ1 metrics
     on the test split, and with ``diagnostics`` (for datasets of the suite's tasks) the
     trivial baselines, a state-only model and the undecided pairs beside them
-    (:mod:`mortar_bench.mortar.diagnostics`)."""
+    (:mod:`mortar_bench.mortar.diagnostics`). The defaults are the paper's M; ``target="sign"``
+    with ``obs_scaling="rank"`` is the sign fit (docs/mortar.md: what closes RQ1's gap on
+    cube_stack strict). Its metrics are against its own target, whose sign is ψ's."""
+    if obs_scaling not in OBS_SCALINGS:
+        raise ValueError(f"unknown observation scaling {obs_scaling!r}; choose one of: {', '.join(OBS_SCALINGS)}")
+    fit_target(np.zeros(1), target)  # refuses an unknown target before any work
     train_t, val_t, test_t = split_trajectories(dataset.n_trajectories, seed, dataset.meta.get("groups"))
     scores = dataset.scores[spec]
     train_scores = scores[train_t]
@@ -225,13 +303,14 @@ def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int
         raise SplitError(f"too few {unit} for a 7:1:2 train/validation/test split "
                          f"({len(train_t)}/{len(val_t)}/{len(test_t)}); collect at least 10")
 
-    x_all = np.concatenate([dataset.obs, dataset.act], axis=1).astype(np.float32)
-    y_all = dataset.labels(spec).astype(np.float32)
-
     def rows(trajs: np.ndarray) -> np.ndarray:
         return np.flatnonzero(np.isin(dataset.traj, trajs))
 
     tr, va, te = rows(train_t), rows(val_t), rows(test_t)
+    knots = rank_knots(dataset.obs[tr]) if obs_scaling == "rank" else None
+    obs = dataset.obs if knots is None else RankScaling(knots)(dataset.obs)
+    x_all = np.concatenate([obs, dataset.act], axis=1).astype(np.float32)
+    y_all = fit_target(dataset.labels(spec), target).astype(np.float32)
     settings = (seed, max_epochs, patience, batch_size, lr, progress)
     model, best, epochs = _train(x_all, y_all, tr, va, *settings, desc=f"fit {spec}")
     predicted = _predict(model, x_all[te])
@@ -243,8 +322,10 @@ def fit(dataset: Dataset, spec: str = "standard", seed: int = 0, max_epochs: int
         "sigma": dataset.meta.get("sigma"), "obs_dim": int(dataset.obs.shape[1]), "act_dim": int(dataset.act.shape[1]),
         "hidden": list(HIDDEN), "seed": seed, "epochs": epochs, "best_val_mse": best,
         "split_trajectories": [len(train_t), len(val_t), len(test_t)], "test_metrics": metrics,
-        **repair_statistics(dataset, spec, train_t),
+        "target": target, "obs_scaling": obs_scaling, **repair_statistics(dataset, spec, train_t, target),
     }
+    if knots is not None:
+        meta["obs_rank_knots"] = knots.tolist()
     trained = TrainedPredictor(model, meta)
     if diagnostics and dataset.meta.get("task") in TASKS:
         obs_dim = int(dataset.obs.shape[1])
@@ -277,12 +358,16 @@ class FastPredictor:
     """The trained MLP in numpy (float64), for one pair per control step and for batches.
 
     Keeps the first layer split into its observation and action parts, because repair
-    only moves the action: the observation's contribution is computed once per step."""
+    only moves the action: the observation's contribution is computed once per step. It
+    takes raw observations; a rank-scaled predictor's knots travel in its meta and are
+    applied here, so every repairer treats both kinds alike."""
 
     def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], in_mean: np.ndarray, in_std: np.ndarray,
                  out_mean: float, out_std: float, meta: dict[str, Any]) -> None:
         self.meta = meta
         self.obs_dim, self.act_dim = int(meta["obs_dim"]), int(meta["act_dim"])
+        knots = meta.get("obs_rank_knots")
+        self.rank_scaling = None if knots is None else RankScaling(knots)
         (w1, b1), *hidden, (w_out, b_out) = layers
         scale = 1.0 / in_std
         # fold input normalisation into the first layer: W1 ((x - m) / s) = (W1 / s) x - (W1 / s) m
@@ -312,8 +397,13 @@ class FastPredictor:
                 f"and action ({self.act_dim},), got obs {obs.shape} and action {act.shape}"
             )
 
+    def scale_obs(self, obs: np.ndarray) -> np.ndarray:
+        """The observation as the network's first layer reads it (rank-scaled or unchanged)."""
+        return obs if self.rank_scaling is None else self.rank_scaling(obs)
+
     def obs_term(self, obs: np.ndarray) -> np.ndarray:
         """First-layer pre-activation contributed by the observation (and bias)."""
+        obs = self.scale_obs(obs)
         return obs @ self.w1_obs.T + self.b1 if obs.ndim == 2 else self.w1_obs @ obs + self.b1
 
     def forward(self, obs_term: np.ndarray, act: np.ndarray) -> tuple[float | np.ndarray, list[np.ndarray]]:
@@ -342,7 +432,7 @@ class FastPredictor:
         if obs.ndim == 1:
             return self.forward(self.obs_term(obs.astype(np.float64)), act.astype(np.float64))[0]
         (w_obs, w_act, b1), = self._batch_layers
-        h = obs.astype(np.float32, copy=False) @ w_obs
+        h = self.scale_obs(obs).astype(np.float32, copy=False) @ w_obs
         h += act.astype(np.float32, copy=False) @ w_act
         h += b1
         np.maximum(h, 0.0, out=h)

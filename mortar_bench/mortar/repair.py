@@ -73,7 +73,7 @@ class MortarRepairer:
                              "use repair_batch for many")
         out = np.empty(a0.shape)
         status, repaired, before, after, evals = kernel.repair_pair(
-            obs, a0, *self._weights, self.psi_thres, self.psi_max, self.epsilon, self.iterations, self.alpha,
+            self.predictor.scale_obs(obs), a0, *self._weights, self.psi_thres, self.psi_max, self.epsilon, self.iterations, self.alpha,
             self.a_min, self.a_max, out)
         if status:  # the kernel checks finiteness itself: the same refusal as finite_input's
             finite_input("observation" if status == 1 else "action", obs if status == 1 else a0)

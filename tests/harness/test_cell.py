@@ -479,3 +479,22 @@ def test_a_cell_records_the_thread_pools_its_steps_were_timed_with():
     assert _method_result([pinned, loose], "standard", None)["timed_threads"] == 3
     cached = {k: v for k, v in pinned.items() if k != "timed_threads"}
     assert "timed_threads" not in _method_result([pinned, cached], "standard", None)
+
+
+def test_mortar_sign_repairs_with_its_own_fit_of_the_same_noisy_dataset(cells, cache_dir, monkeypatch):
+    from mortar_bench.harness.cell import SIGN_FIT
+    from mortar_bench.mortar import TrainedPredictor
+
+    (_, _, stored), = cells[0][:1]
+    items = _evaluated(monkeypatch)
+    config = CellConfig("mujoco", "point_reach", "scripted", "standard",
+                        methods=("none", "safeexp", "mortar", "mortar-sign"), profile="smoke")
+    cache = Cache(cache_dir)
+    result = run_cell(config, cache, earlier=stored)
+    assert result.status == "done" and {m for m, _ in items} == {"mortar-sign"}
+    sign, paper = result.pipeline["sign_predictor"], result.pipeline["predictor"]
+    assert sign["recipe"] == SIGN_FIT and sign["psi_max"] == 1.0 and sign["file"] != paper["file"]
+    assert paper == stored["pipeline"]["predictor"]  # the paper's M is untouched
+    meta = TrainedPredictor.load(cache.folder / "predictor" / sign["file"]).meta
+    assert (meta["target"], meta["obs_scaling"], meta["task"]) == ("sign", "rank", "point_reach")
+    assert len(result.methods["mortar-sign"]["robustness"]) == TINY.episodes

@@ -100,6 +100,21 @@ def test_fit_refuses_one_class_data(tmp_path):
     assert code == 1 and "raise the noise" in err
 
 
+def test_fit_can_fit_the_sign_on_rank_scaled_observations_beside_the_papers_m(dataset, tmp_path):
+    code, out, err = cli("fit", "--dataset", str(dataset), "--out-dir", str(tmp_path), "--target", "sign",
+                         "--obs-scaling", "rank", "--json")
+    assert code == 0, err
+    report = json.loads(out)["specs"]["standard"]
+    assert report["predictor"].endswith("_standard_sign-rank.pt") and report["psi_max"] == 1.0
+    trained = TrainedPredictor.load(report["predictor"])
+    assert (trained.meta["target"], trained.meta["obs_scaling"]) == ("sign", "rank")
+    code, out, err = cli("repair-eval", "--predictor", report["predictor"], "--episodes", "2", "--jobs", "1", "--json")
+    assert code == 0, err
+    assert json.loads(out)["episodes"] == 2
+    code, _, err = cli("fit", "--dataset", str(dataset), "--target", "robustness")
+    assert code == 2 and "invalid choice: 'robustness' (choose from 'psi', 'sign')" in err
+
+
 def test_bad_inputs_exit_2():
     assert cli("fit", "--dataset", "/nonexistent.npz")[0] == 2
     code, _, err = cli("collect", "--task", "peg_in_hole", "--policy", "ppo")

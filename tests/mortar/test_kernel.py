@@ -45,3 +45,36 @@ def test_compiled_refuses_what_numpy_refuses(fast):
         repairer.repair(np.zeros(15), np.zeros(3))
     with pytest.raises(ValueError, match="one pair"):
         repairer.repair(np.zeros((2, 16)), np.zeros((2, 3)))
+
+
+def test_one_observation_is_rank_scaled_as_the_numpy_reference_does():
+    from mortar_bench.mortar.predictor import RankScaling, rank_knots
+
+    rng = np.random.default_rng(4)
+    train = np.column_stack([rng.normal(size=2000), np.round(rng.normal(size=2000), 1),
+                             np.where(rng.random(2000) < 0.5, 0.0, rng.exponential(size=2000)), np.ones(2000)])
+    scaling = RankScaling(rank_knots(train))
+    rows = np.vstack([train[:300], rng.normal(0, 3, (300, 4)), np.zeros((1, 4)), [[np.nan, np.inf, -np.inf, 1.0]]])
+    batch = scaling(rows, compiled=False)
+    for row, expected in zip(rows, batch):
+        np.testing.assert_allclose(scaling(row), expected, rtol=0, atol=1e-12)
+
+
+def test_a_rank_scaled_predictor_repairs_alike_compiled_and_in_numpy():
+    ds = synthetic_dataset(obs_dim=6)
+    fast = fit(ds, max_epochs=20, target="sign", obs_scaling="rank").fast()
+    compiled, reference = MortarRepairer(fast), MortarRepairer(fast, compiled=False)
+    assert compiled.compiled
+    repaired = 0
+    for obs, act in zip(ds.obs[::7], ds.act[::7]):
+        a, info_a = compiled.repair(obs, act)
+        b, info_b = reference.repair(obs, act)
+        assert info_a["repaired"] == info_b["repaired"] and info_a["model_evals"] == info_b["model_evals"]
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+        assert info_a["psi_before"] == pytest.approx(info_b["psi_before"], abs=1e-9)
+        repaired += info_a["repaired"]
+    assert 0 < repaired < len(ds.obs[::7])
+    broken = ds.obs[0].copy()
+    broken[2] = np.nan
+    with pytest.raises(ValueError, match="observation contains NaN or inf"):
+        compiled.repair(broken, ds.act[0])

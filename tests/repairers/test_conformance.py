@@ -17,8 +17,8 @@ from tests.mortar.synthetic import synthetic_dataset
 TASK = TASKS["point_reach"]  # the safety layer needs a task; the synthetic predictor takes its sizes
 OBS_DIM = TASK.obs_dim
 NAMES = list(repairer_entries())
-MONITORED = {"mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "nm3", "nm100", "co3",
-             "co100"}
+MONITORED = {"mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign", "nm3",
+             "nm100", "co3", "co100"}
 OPTIMISERS = {"nm3", "nm100", "co3", "co100"}
 INFO_KEYS = {"repaired", "psi_before", "psi_after", "model_evals", "seconds"}
 
@@ -38,16 +38,20 @@ def random_safety_layer(seed=0):
 def artefacts():
     predictor, branch_predictor = (fit(synthetic_dataset(obs_dim=OBS_DIM), seed=seed, max_epochs=40).fast()
                                    for seed in (0, 1))
-    for p in (predictor, branch_predictor):
+    sign_predictor = fit(synthetic_dataset(obs_dim=OBS_DIM), seed=2, max_epochs=40, target="sign",
+                         obs_scaling="rank").fast()
+    for p in (predictor, branch_predictor, sign_predictor):
         p.meta["task"] = TASK.name  # they stand in for point_reach predictors (mortar-carry reads the task's dt)
-    return Artefacts(predictor=predictor, safety_layer=random_safety_layer(),
+    return Artefacts(predictor=predictor, safety_layer=random_safety_layer(), sign_predictor=sign_predictor,
                      bim_settings={"epsilon": 0.3, "iterations": 10}, branch_predictor=branch_predictor,
                      cf_settings={"epsilon": 0.1, "iterations": 3}, select_settings={"method": "mortar-cf"})
 
 
 def bounds(name, artefacts):
     """The action box of the predictor that ``name`` repairs with."""
-    used = artefacts.branch_predictor if "branch_predictor" in repairer_entries()[name].needs else artefacts.predictor
+    needs = repairer_entries()[name].needs
+    used = (artefacts.branch_predictor if "branch_predictor" in needs
+            else artefacts.sign_predictor if "sign_predictor" in needs else artefacts.predictor)
     return tuple(np.asarray(used.meta[k]) for k in ("a_min", "a_max"))
 
 
