@@ -83,6 +83,41 @@ def branch_rq1_table(cells: list[dict]) -> str:
     return "\n".join(lines) + "\n\n" + note + " " + DIAGNOSTIC_NOTE + "\n" + summary.text("cells") + "\n"
 
 
+def sign_rq1_table(cells: list[dict]) -> str:
+    """mortar-sign's predictors beside the paper's M of the same cell: the same dataset and
+    test pairs, fitted to the sign of ψ on rank-scaled observations instead of to ψ."""
+    header = ["backend", "task", "policy", "spec", "fault", "seed", "undecided pairs",
+              "undecided AUC sign rule / M / sign fit", "AUC M / sign fit", "accuracy M / sign fit",
+              "BIM step / spread M / sign fit"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    summary = DiagnosticSummary()
+    for cell in sorted(cells, key=lambda c: c["cell_id"]):
+        sign = cell["pipeline"].get("sign_predictor") if cell["status"] == "done" else None
+        paper = cell["pipeline"].get("predictor") if sign else None
+        if not (sign and paper and sign.get("rq1") and paper.get("rq1")):
+            continue
+        c, a, b = cell["config"], paper["rq1"], sign["rq1"]
+        summary.add(b)
+        flag = " (degenerate)" if b["degenerate"] else ""
+
+        def pair(part: str, key: str) -> str:
+            return f"{a[part]['model'][key]:.2f} / {b[part]['model'][key]:.2f}" if a[part] and b[part] else "–"
+
+        undecided = (f"{a['undecided']['sign_of_running']['roc_auc']:.2f} / {pair('undecided', 'roc_auc')}"
+                     if a["undecided"] and b["undecided"] else "–")
+        row = [c["backend"], c["task"], POLICY_LABELS.get(c["policy"], c["policy"]), c["spec"] + flag, fault_label(cell),
+               str(c["seed"]), f"{b['undecided_fraction']:.2f}", undecided, pair("all", "roc_auc"),
+               pair("all", "accuracy"),
+               " / ".join(f"{d['bim_step']['step_to_spread']:.3f}" if d["bim_step"]["unsafe_predicted_pairs"] else "–"
+                          for d in (a, b))]
+        lines.append("| " + " | ".join(row) + " |")
+    note = ("The sign fit is M of the same size on the same pairs and split, fitted to sign(ψ) (+1 safe, −1 unsafe) "
+            "with each observation feature mapped through its training quantiles to a normal score "
+            "(`pipeline.sign_predictor`, `mortar-bench fit --target sign --obs-scaling rank`); its accuracy and "
+            "AUC are those of its own sign, the same classes. The summary counts the sign fit.")
+    return "\n".join(lines) + "\n\n" + note + "\n" + summary.text("cells") + "\n"
+
+
 def repair_diagnostics(cells: list[dict], methods: list[str]) -> str:
     """Of the repaired steps: how often the repaired action is predicted safe, and the mean
     predicted gain; the number that says whether a repair did what the model promised. And,
@@ -193,9 +228,9 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
 
 
 #: MORTAR's variants and the sham control, compared with Ori and MORTAR on the rows that carry them
-VARIANTS = ("mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "sham")
+VARIANTS = ("mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign", "sham")
 #: the variants the weak-cell table sets beside MORTAR, cell by cell
-WEAK_VARIANTS = ("mortar+", "mortar-cf", "mortar-cf+", "mortar-select")
+WEAK_VARIANTS = ("mortar+", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign")
 WEAK_BELOW = 0.95  # Ori's success under which a cell counts as one where repair has room
 
 
@@ -425,13 +460,16 @@ def write_report(folder: Path, out: Path) -> list[Path]:
                      "then the policy (`pipeline.branch_predictor`); `mortar-cf+` is mortar-cf where the validation seeds say it "
                      "beats not repairing, by mortar+'s rule (`pipeline.cf_settings`). `mortar-select` is whichever of not "
                      "repairing, MORTAR and mortar-cf does best on the validation seeds, not repairing winning ties "
-                     "(`pipeline.select_settings`). `sham` flags "
+                     "(`pipeline.select_settings`). `mortar-sign` is MORTAR's repair on M fitted to the sign of ψ "
+                     "on rank-scaled observations (`pipeline.sign_predictor`). `sham` flags "
                      "the same steps as MORTAR and spends the same step budget in random directions: where MORTAR "
                      "does no better than the sham, its effect is that of perturbing the flagged steps, not of ∇ₐM."]
     if any(m in c["methods"] for c in cells for m in WEAK_VARIANTS):
         sections += ["### The variants cell by cell where Ori is below 0.95", weak_cells_table(cells)]
     if any("branch_predictor" in c.get("pipeline", {}) for c in cells):
         sections += ["### RQ1 of mortar-cf's counterfactual predictors (test split)", branch_rq1_table(cells)]
+    if any("sign_predictor" in c.get("pipeline", {}) for c in cells):
+        sections += ["### RQ1 of mortar-sign's predictors beside the paper's M (test split)", sign_rq1_table(cells)]
     if len(rq3) > 2:
         sections += ["## RQ3: optimisers for MORTAR's repair problem",
                      comparison_table(baseline, rq3, rows_with=RQ3_METHODS[2:]), rq3_summary(cells),

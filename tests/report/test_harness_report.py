@@ -155,6 +155,32 @@ def test_mortar_cf_cells_get_the_rq1_of_their_counterfactual_predictor(tmp_path)
     assert "### RQ1 of mortar-cf" not in report(plain)
 
 
+def test_mortar_sign_cells_set_its_predictor_beside_the_papers_m(tmp_path):
+    """The sign fit's row reads its own rq1 and the paper's M of the same cell; the summary
+    counts the sign fit (undecided AUC 0.93 meets the goal where the paper's 0.74 does not)."""
+    folder = tmp_path / "cells"
+    folder.mkdir()
+    signed = cell("mujoco", "cube_stack", "strict", 0, {"none": 10, "mortar": 12, "mortar-sign": 16})
+    predictor = signed["pipeline"]["predictor"]
+    undecided = lambda model: {k: {"roc_auc": auc} for k, auc in (  # noqa: E731
+        ("majority", 0.5), ("sign_of_running", 0.30), ("state_only", 0.75), ("model", model))}
+    predictor["rq1"]["undecided"] = undecided(0.74)
+    better = {k: {"accuracy": acc, "roc_auc": auc} for k, acc, auc in (
+        ("majority", 0.6, 0.5), ("sign_of_running", 0.8, 0.89), ("state_only", 0.9, 0.97), ("model", 0.93, 0.98))}
+    signed["pipeline"]["sign_predictor"] = {**predictor, "recipe": {"target": "sign", "obs_scaling": "rank"},
+                                            "rq1": {**predictor["rq1"], "all": better, "undecided": undecided(0.93),
+                                                    "bim_step": {"unsafe_predicted_pairs": 5, "step_to_spread": 0.11,
+                                                                 "step_crosses_threshold": 0.3}}}
+    (folder / f"{signed['cell_id']}.json").write_text(json.dumps(signed))
+    assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
+    text = (tmp_path / "out" / "REPORT.md").read_text()
+    section = text.split("### RQ1 of mortar-sign's predictors beside the paper's M")[1].split("\n#")[0]
+    rows = [line for line in section.splitlines() if line.startswith("| mujoco")]
+    assert rows == ["| mujoco | cube_stack | PPO | strict | none | 0 | 0.40 | 0.30 / 0.74 / 0.93 | 0.95 / 0.98 "
+                    "| 0.90 / 0.93 | 0.020 / 0.110 |"]
+    assert "reaches 0.90 on 1 of 1." in section and "MORTAR-sign" in text
+
+
 def test_the_weak_cells_table_tests_each_variant_on_its_own_cell(tmp_path):
     """Per cell, not pooled: a gain of +6 −0 on 20 episodes is significant (p = 1/32), +2 −0 is
     not, and a cell whose Ori is at 0.95 or more is not listed."""
