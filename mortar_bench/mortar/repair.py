@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 
 from mortar_bench.mortar import kernel
-from mortar_bench.mortar.predictor import FastPredictor
+from mortar_bench.mortar.predictor import FastPredictor, RankScaling
 from mortar_bench.policies.base import Policy, reset_policy
 
 #: Paper values; α is unpublished, see the README for how the default was measured.
@@ -206,7 +206,8 @@ def carry_decay(task_name: str) -> float:
 
 class TorchMortarRepairer:
     """The straightforward implementation with torch autograd: the reference the fast
-    path is checked against and the baseline of the speed benchmark."""
+    path is checked against and the baseline of the speed benchmark. Like every repairer it
+    takes raw observations; a rank-scaled predictor's module reads them scaled."""
 
     def __init__(self, model, meta: dict[str, Any], psi_thres: float = PSI_THRES, epsilon: float = EPSILON,
                  iterations: int = ITERATIONS, alpha: float = ALPHA) -> None:
@@ -219,6 +220,8 @@ class TorchMortarRepairer:
         self.a_min = torch.tensor(meta["a_min"], dtype=dtype)
         self.a_max = torch.tensor(meta["a_max"], dtype=dtype)
         self.dtype = dtype
+        knots = meta.get("obs_rank_knots")
+        self.scale_obs = (lambda obs: obs) if knots is None else RankScaling(knots)
 
     def _psi(self, obs, act):
         return self.model(self.torch.cat([obs, act])[None])[0]
@@ -226,7 +229,7 @@ class TorchMortarRepairer:
     def repair(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         torch = self.torch
         start = time.perf_counter()
-        obs_t = torch.as_tensor(finite_input("observation", obs), dtype=self.dtype)
+        obs_t = torch.as_tensor(self.scale_obs(finite_input("observation", obs)), dtype=self.dtype)
         a0 = torch.as_tensor(finite_input("action", action), dtype=self.dtype)
         with torch.no_grad():
             psi_before = float(self._psi(obs_t, a0))

@@ -27,8 +27,15 @@ def random_pairs(n, seed=1):
     return obs, rng.uniform(-1, 1, (n, 3))
 
 
-@pytest.mark.parametrize("dtype", ["float64", "float32"])
-def test_fast_path_matches_torch_autograd(trained, fast, dtype):
+@pytest.fixture(scope="module")
+def sign_trained():
+    return fit(synthetic_dataset(), seed=0, max_epochs=40, target="sign", obs_scaling="rank")
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32", "sign fit"])
+def test_fast_path_matches_torch_autograd(trained, sign_trained, fast, dtype):
+    if dtype == "sign fit":  # a rank-scaled predictor: both paths scale the raw observation
+        trained, fast, dtype = sign_trained, MortarRepairer(sign_trained.fast()), "float32"
     model = copy.deepcopy(trained.model)  # the module-scoped model stays float32 for the other tests
     reference = TorchMortarRepairer(model.double() if dtype == "float64" else model, trained.meta)
     assert next(reference.model.parameters()).dtype == getattr(torch, dtype)
