@@ -141,9 +141,10 @@ def _knot_rank(x, knots, j, count):
     return (count - 1 + fraction) / (k - 1)
 
 
-def _rank_row(x, knots, out):
-    """One observation's per-feature ranks among ``knots`` (predictor.RankScaling's rule,
-    NaN for a non-finite value), for the once-per-step scaling of a rank-scaled M."""
+def _rank_row(x, knots, clip, out):
+    """One observation's per-feature ranks among ``knots``, within [clip, 1 − clip]
+    (predictor.RankScaling's rule, NaN for a non-finite value), for the once-per-step scaling
+    of a rank-scaled M: numpy's clip alone costs more than this whole loop on 20 features."""
     for j in range(knots.shape[0]):
         xj = x[j]
         if not np.isfinite(xj):
@@ -155,7 +156,8 @@ def _rank_row(x, knots, out):
                 at_or_below += 1
                 if knots[j, i] < xj:
                     below += 1
-        out[j] = 0.5 * (_knot_rank(xj, knots, j, at_or_below) + _knot_rank(xj, knots, j, below))
+        rank = 0.5 * (_knot_rank(xj, knots, j, at_or_below) + _knot_rank(xj, knots, j, below))
+        out[j] = min(max(rank, clip), 1.0 - clip)
 
 
 if AVAILABLE:

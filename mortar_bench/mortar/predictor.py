@@ -66,6 +66,7 @@ class RankScaling:
         self.k = self.knots.shape[1]
         self._flat = self.knots.ravel()
         self._offsets = np.arange(self.knots.shape[0]) * self.k
+        self._row = np.empty(self.knots.shape[0])  # one step's ranks (ndtri returns a new array)
 
     def _rank(self, x: np.ndarray, count: np.ndarray) -> np.ndarray:
         """The rank in [0, 1] of each ``x[..., j]`` given ``count`` of feature j's knots at or below it."""
@@ -85,9 +86,8 @@ class RankScaling:
 
         obs = np.asarray(obs, np.float64)
         if obs.ndim == 1 and compiled and kernel.AVAILABLE:  # one control step: numpy's call overhead dominates
-            rank = np.empty_like(obs)
-            kernel.rank_row(obs, self.knots, rank)
-            return ndtri(np.clip(rank, _RANK_CLIP, 1.0 - _RANK_CLIP))
+            kernel.rank_row(obs, self.knots, _RANK_CLIP, self._row)
+            return ndtri(self._row)
         flat = obs.reshape(-1, obs.shape[-1])
         out = np.empty_like(flat)
         for start in range(0, len(flat), chunk):
