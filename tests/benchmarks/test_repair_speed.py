@@ -30,14 +30,15 @@ def one_core():
     torch.set_num_threads(threads)
 
 
-def _pair(repairer, want_evals, obs_dim=OBS_DIM):
-    """An (obs, action) pair whose repair takes ``want_evals`` model evaluations."""
+def _pair(repairer, want_evals, obs_dim=OBS_DIM, *others):
+    """An (obs, action) pair whose repair takes ``want_evals`` model evaluations (by each of
+    ``others`` too)."""
     rng = np.random.default_rng(0)
     for _ in range(100_000):
         obs = rng.normal(0, 0.5, obs_dim)
         obs[0] = rng.uniform(-1.5, 1.0)
         act = rng.uniform(-1, 1, 3)
-        if repairer.repair(obs, act)[1]["model_evals"] == want_evals:
+        if all(r.repair(obs, act)[1]["model_evals"] == want_evals for r in (repairer, *others)):
             return obs, act
     raise AssertionError(f"no pair needing {want_evals} evaluations")
 
@@ -68,6 +69,27 @@ def test_repaired_step_against_torch_autograd(benchmark, trained):
     benchmark.extra_info.update(median_us=median_us, torch_autograd_us=torch_us, speedup=torch_us / median_us)
     print(f"\nrepaired step: {median_us:.1f} us, torch autograd {torch_us:.0f} us ({torch_us / median_us:.0f}x)")
     assert median_us <= 100
+
+
+def test_rank_scaled_monitor_step_against_the_papers(benchmark, trained):
+    """mortar-sign's monitor on a safe action: the rank scaling of the observation plus one
+    prediction, against the paper's monitor step timed in the same run."""
+    rank_scaled = fit(synthetic_dataset(trajectories=100, length=20, obs_dim=OBS_DIM), max_epochs=5, diagnostics=False,
+                      target="sign", obs_scaling="rank")
+    paper, sign = MortarRepairer(trained.fast()), MortarRepairer(rank_scaled.fast())
+    obs, act = _pair(sign, 1, OBS_DIM, paper)  # a safe action for both monitors
+    for _ in range(200):
+        paper.repair(obs, act)
+    times = []
+    for _ in range(2000):
+        start = time.perf_counter()
+        paper.repair(obs, act)
+        times.append(time.perf_counter() - start)
+    benchmark(sign.repair, obs, act)
+    median_us, paper_us = benchmark.stats.stats.median * 1e6, float(np.median(times)) * 1e6
+    benchmark.extra_info.update(median_us=median_us, paper_monitor_us=paper_us, ratio=median_us / paper_us)
+    print(f"\nrank-scaled monitor step: {median_us:.1f} us, the paper's {paper_us:.1f} us ({median_us / paper_us:.1f}x)")
+    assert median_us <= 20
 
 
 def test_batched_prediction_throughput(benchmark, trained):
