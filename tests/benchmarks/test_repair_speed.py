@@ -43,6 +43,18 @@ def _pair(repairer, want_evals, obs_dim=OBS_DIM, *others):
     raise AssertionError(f"no pair needing {want_evals} evaluations")
 
 
+def _median_us(repairer, obs, act, warm: int, runs: int) -> float:
+    """A baseline's median repair time, timed by hand beside the benchmarked one."""
+    for _ in range(warm):
+        repairer.repair(obs, act)
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        repairer.repair(obs, act)
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)) * 1e6
+
+
 def test_monitor_only_step(benchmark, trained):
     repairer = MortarRepairer(trained.fast())
     obs, act = _pair(repairer, 1)
@@ -55,17 +67,9 @@ def test_monitor_only_step(benchmark, trained):
 def test_repaired_step_against_torch_autograd(benchmark, trained):
     repairer = MortarRepairer(trained.fast())
     obs, act = _pair(repairer, 5)  # 1 check + 3 BIM steps + the clipped result
-    baseline = TorchMortarRepairer(trained.model, trained.meta)
-    for _ in range(20):
-        baseline.repair(obs, act)
-    times = []
-    for _ in range(300):
-        start = time.perf_counter()
-        baseline.repair(obs, act)
-        times.append(time.perf_counter() - start)
+    torch_us = _median_us(TorchMortarRepairer(trained.model, trained.meta), obs, act, warm=20, runs=300)
     benchmark(repairer.repair, obs, act)
     median_us = benchmark.stats.stats.median * 1e6
-    torch_us = float(np.median(times)) * 1e6
     benchmark.extra_info.update(median_us=median_us, torch_autograd_us=torch_us, speedup=torch_us / median_us)
     print(f"\nrepaired step: {median_us:.1f} us, torch autograd {torch_us:.0f} us ({torch_us / median_us:.0f}x)")
     assert median_us <= 100
@@ -78,15 +82,9 @@ def test_rank_scaled_monitor_step_against_the_papers(benchmark, trained):
                       target="sign", obs_scaling="rank")
     paper, sign = MortarRepairer(trained.fast()), MortarRepairer(rank_scaled.fast())
     obs, act = _pair(sign, 1, OBS_DIM, paper)  # a safe action for both monitors
-    for _ in range(200):
-        paper.repair(obs, act)
-    times = []
-    for _ in range(2000):
-        start = time.perf_counter()
-        paper.repair(obs, act)
-        times.append(time.perf_counter() - start)
+    paper_us = _median_us(paper, obs, act, warm=200, runs=2000)
     benchmark(sign.repair, obs, act)
-    median_us, paper_us = benchmark.stats.stats.median * 1e6, float(np.median(times)) * 1e6
+    median_us = benchmark.stats.stats.median * 1e6
     benchmark.extra_info.update(median_us=median_us, paper_monitor_us=paper_us, ratio=median_us / paper_us)
     print(f"\nrank-scaled monitor step: {median_us:.1f} us, the paper's {paper_us:.1f} us ({median_us / paper_us:.1f}x)")
     assert median_us <= 20
