@@ -340,8 +340,9 @@ def _plot_success(groups: dict[tuple, dict], methods: list[str], path: Path) -> 
 
     panels = sorted({panel_of(k) for k in groups}, key=lambda p: (p[0], p[1] != "none", p[1]))
     widest = max(sum(1 for k in groups if panel_of(k) == panel) for panel in panels)
-    fig, axes = plt.subplots(len(panels), 1, figsize=(max(6.0, 0.75 * widest * len(methods) / 2), 3.2 * len(panels)),
-                             squeeze=False)
+    # at least an inch per group, so that its two-line label does not run into the next one
+    fig, axes = plt.subplots(len(panels), 1, figsize=(max(6.0, widest * max(1.0, 0.375 * len(methods))),
+                                                      3.2 * len(panels)), squeeze=False)
     width = 0.8 / len(methods)
     for ax, panel in zip(axes[:, 0], panels):
         keys = sorted(k for k in groups if panel_of(k) == panel)
