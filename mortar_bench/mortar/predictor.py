@@ -62,6 +62,12 @@ class RankScaling:
     numpy path below stays the reference; the tests hold both to 1e-12)."""
 
     def __init__(self, knots: np.ndarray) -> None:
+        from scipy.special import ndtri
+
+        from mortar_bench.mortar import kernel
+
+        # resolved once here, not in the per-step call: two import statements cost about a microsecond
+        self._ndtri, self._rank_row = ndtri, kernel.rank_row
         self.knots = np.asarray(knots, np.float64)
         self.k = self.knots.shape[1]
         self._flat = self.knots.ravel()
@@ -80,14 +86,10 @@ class RankScaling:
         return rank
 
     def __call__(self, obs: np.ndarray, chunk: int = 4096, compiled: bool = True) -> np.ndarray:
-        from scipy.special import ndtri
-
-        from mortar_bench.mortar import kernel
-
         obs = np.asarray(obs, np.float64)
-        if obs.ndim == 1 and compiled and kernel.AVAILABLE:  # one control step: numpy's call overhead dominates
-            kernel.rank_row(obs, self.knots, _RANK_CLIP, self._row)
-            return ndtri(self._row)
+        if obs.ndim == 1 and compiled and self._rank_row is not None:  # one step: numpy's call overhead dominates
+            self._rank_row(obs, self.knots, _RANK_CLIP, self._row)
+            return self._ndtri(self._row)
         flat = obs.reshape(-1, obs.shape[-1])
         out = np.empty_like(flat)
         for start in range(0, len(flat), chunk):
@@ -95,7 +97,7 @@ class RankScaling:
             # the last and the first of tied knots
             rank = 0.5 * (self._rank(x, (self.knots <= x[..., None]).sum(-1))
                           + self._rank(x, (self.knots < x[..., None]).sum(-1)))
-            out[start:start + chunk] = ndtri(np.clip(rank, _RANK_CLIP, 1.0 - _RANK_CLIP))
+            out[start:start + chunk] = self._ndtri(np.clip(rank, _RANK_CLIP, 1.0 - _RANK_CLIP))
         out[~np.isfinite(flat)] = np.nan
         return out.reshape(obs.shape)
 
