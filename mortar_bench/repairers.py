@@ -32,7 +32,8 @@ class Artefacts:
     whether to use it at all (``cf_settings``, for ``mortar-cf+``), and the repairer chosen
     on validation seeds among :data:`SELECTABLE` (``select_settings``, for ``mortar-select``), and
     M fitted to the sign of ψ on rank-scaled observations (``sign_predictor``, for
-    ``mortar-sign``). ``alpha`` is
+    ``mortar-sign``) with the choice among :data:`SIGN_SELECTABLE` (``sign_select_settings``, for
+    ``mortar-select-sign``). ``alpha`` is
     the patch scale α every predictor-based repairer applies (paper §3.3), so that a study of
     α (``repair-eval --alpha``) goes through the same factories as the harness."""
 
@@ -43,6 +44,7 @@ class Artefacts:
     cf_settings: dict[str, Any] | None = None
     select_settings: dict[str, Any] | None = None
     sign_predictor: FastPredictor | None = None
+    sign_select_settings: dict[str, Any] | None = None
     alpha: float = ALPHA
 
     def need(self, what: str, method: str) -> Any:
@@ -100,15 +102,22 @@ def _carried(what: str, method: str, settings: str | None = None) -> Factory:
 #: what mortar-select chooses among, not repairing first (so it wins ties): the paper's
 #: MORTAR on the noisy-data predictor and mortar-cf on the counterfactual one
 SELECTABLE = ("none", "mortar", "mortar-cf")
+#: what mortar-select-sign chooses among: the two monitors fitted on the same noisy dataset,
+#: which under action-noise gain on different cells, and no counterfactual branches to collect
+SIGN_SELECTABLE = ("none", "mortar", "mortar-sign")
 
 
-def _selected(artefacts: Artefacts) -> Repairer:
-    """mortar-select: one cell's validation seeds pick the repairer, so the choice between
-    the two predictors (and not repairing) is made per cell and never on evaluation seeds."""
-    chosen = artefacts.need("select_settings", "mortar-select")["method"]
-    if chosen not in SELECTABLE:
-        raise ValueError(f"mortar-select chooses among {', '.join(SELECTABLE)}, not {chosen!r}")
-    return make_repairer(chosen, artefacts)
+def _selected(method: str, settings: str, candidates: tuple[str, ...]) -> Factory:
+    """A repairer picked per cell on validation seeds among ``candidates``, so the choice
+    between predictors (and not repairing) is never made on evaluation seeds."""
+
+    def build(artefacts: Artefacts) -> Repairer:
+        chosen = artefacts.need(settings, method)["method"]
+        if chosen not in candidates:
+            raise ValueError(f"{method} chooses among {', '.join(candidates)}, not {chosen!r}")
+        return make_repairer(chosen, artefacts)
+
+    return build
 
 
 def _safeexp(artefacts: Artefacts) -> Repairer:
@@ -153,13 +162,16 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("mortar-cf+", _carried("branch_predictor", "mortar-cf+", "cf_settings"),
                   "mortar-cf where the cell's validation seeds say it does better than not repairing, the original "
                   "action elsewhere (mortar+'s rule)", needs=("branch_predictor", "cf_settings")),
-    RepairerEntry("mortar-select", _selected,
+    RepairerEntry("mortar-select", _selected("mortar-select", "select_settings", SELECTABLE),
                   "whichever of not repairing, MORTAR and mortar-cf does best on the cell's validation seeds "
                   "(not repairing wins ties)", needs=("predictor", "branch_predictor", "select_settings")),
     RepairerEntry("mortar-sign", lambda artefacts: MortarRepairer(artefacts.need("sign_predictor", "mortar-sign"),
                                                                   alpha=artefacts.alpha),
                   "MORTAR's repair on M fitted to the sign of ψ (+1 safe, −1 unsafe) with rank-scaled observations, "
                   "a better monitor of the pairs the running robustness leaves open", needs=("sign_predictor",)),
+    RepairerEntry("mortar-select-sign", _selected("mortar-select-sign", "sign_select_settings", SIGN_SELECTABLE),
+                  "whichever of not repairing, MORTAR and mortar-sign does best on the cell's validation seeds "
+                  "(not repairing wins ties)", needs=("predictor", "sign_predictor", "sign_select_settings")),
     RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham"), alpha=artefacts.alpha),
                   "control: MORTAR's monitor and step budget with random step signs instead of ∇ₐM's",
                   needs=("predictor",)),

@@ -31,6 +31,8 @@ CODE_OF: dict[str, tuple[str, ...]] = {
     "bim_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
     "cf_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
     "select_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
+    "sign_select_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair",
+                             "mortar_bench.repairers"),
 }
 
 

@@ -228,9 +228,10 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
 
 
 #: MORTAR's variants and the sham control, compared with Ori and MORTAR on the rows that carry them
-VARIANTS = ("mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign", "sham")
+VARIANTS = ("mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign", "mortar-select-sign",
+            "sham")
 #: the variants the weak-cell table sets beside MORTAR, cell by cell
-WEAK_VARIANTS = ("mortar+", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign")
+WEAK_VARIANTS = ("mortar+", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign", "mortar-select-sign")
 WEAK_BELOW = 0.95  # Ori's success under which a cell counts as one where repair has room
 
 
@@ -462,7 +463,9 @@ def write_report(folder: Path, out: Path) -> list[Path]:
                      "beats not repairing, by mortar+'s rule (`pipeline.cf_settings`). `mortar-select` is whichever of not "
                      "repairing, MORTAR and mortar-cf does best on the validation seeds, not repairing winning ties "
                      "(`pipeline.select_settings`). `mortar-sign` is MORTAR's repair on M fitted to the sign of ψ "
-                     "on rank-scaled observations (`pipeline.sign_predictor`). `sham` flags "
+                     "on rank-scaled observations (`pipeline.sign_predictor`); `mortar-select-sign` is whichever of not "
+                     "repairing, MORTAR and mortar-sign does best on the validation seeds, by mortar-select's rule "
+                     "(`pipeline.sign_select_settings`). `sham` flags "
                      "the same steps as MORTAR and spends the same step budget in random directions: where MORTAR "
                      "does no better than the sham, its effect is that of perturbing the flagged steps, not of ∇ₐM."]
     if any(m in c["methods"] for c in cells for m in WEAK_VARIANTS):

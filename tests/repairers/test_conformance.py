@@ -10,6 +10,7 @@ import pytest
 
 from mortar_bench.baselines.safeexp import SafetyLayer
 from mortar_bench.mortar import fit
+from mortar_bench.mortar.repair import MortarRepairer
 from mortar_bench.repairers import Artefacts, NoRepair, make_repairer, repairer_entries
 from mortar_bench.tasks import TASKS
 from tests.mortar.synthetic import synthetic_dataset
@@ -17,8 +18,8 @@ from tests.mortar.synthetic import synthetic_dataset
 TASK = TASKS["point_reach"]  # the safety layer needs a task; the synthetic predictor takes its sizes
 OBS_DIM = TASK.obs_dim
 NAMES = list(repairer_entries())
-MONITORED = {"mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign", "nm3",
-             "nm100", "co3", "co100"}
+MONITORED = {"mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign",
+             "mortar-select-sign", "nm3", "nm100", "co3", "co100"}
 OPTIMISERS = {"nm3", "nm100", "co3", "co100"}
 INFO_KEYS = {"repaired", "psi_before", "psi_after", "model_evals", "seconds"}
 
@@ -44,7 +45,8 @@ def artefacts():
         p.meta["task"] = TASK.name  # they stand in for point_reach predictors (mortar-carry reads the task's dt)
     return Artefacts(predictor=predictor, safety_layer=random_safety_layer(), sign_predictor=sign_predictor,
                      bim_settings={"epsilon": 0.3, "iterations": 10}, branch_predictor=branch_predictor,
-                     cf_settings={"epsilon": 0.1, "iterations": 3}, select_settings={"method": "mortar-cf"})
+                     cf_settings={"epsilon": 0.1, "iterations": 3}, select_settings={"method": "mortar-cf"},
+                     sign_select_settings={"method": "mortar-sign"})
 
 
 def bounds(name, artefacts):
@@ -182,6 +184,19 @@ def test_mortar_select_is_the_repairer_its_validation_chose(artefacts):
         make_repairer("mortar-select", dataclasses.replace(artefacts, select_settings={"method": "sham"}))
     with pytest.raises(ValueError, match="'mortar-select' needs a fitted select settings"):
         make_repairer("mortar-select", dataclasses.replace(artefacts, select_settings=None))
+
+
+def test_mortar_select_sign_chooses_between_the_two_monitors_of_the_noisy_data(artefacts):
+    for chosen, predictor in (("mortar", artefacts.predictor), ("mortar-sign", artefacts.sign_predictor)):
+        picked = make_repairer("mortar-select-sign", dataclasses.replace(artefacts,
+                                                                         sign_select_settings={"method": chosen}))
+        assert type(picked) is MortarRepairer and picked.predictor is predictor
+    assert isinstance(make_repairer("mortar-select-sign", dataclasses.replace(
+        artefacts, sign_select_settings={"method": "none"})), NoRepair)
+    with pytest.raises(ValueError, match="mortar-select-sign chooses among none, mortar, mortar-sign, not 'mortar-cf'"):
+        make_repairer("mortar-select-sign", dataclasses.replace(artefacts, sign_select_settings={"method": "mortar-cf"}))
+    with pytest.raises(ValueError, match="'mortar-select-sign' needs a fitted sign select settings"):
+        make_repairer("mortar-select-sign", dataclasses.replace(artefacts, sign_select_settings=None))
 
 
 def test_unknown_names_list_the_choices(artefacts):
