@@ -238,8 +238,10 @@ def test_the_weak_cells_summary_comes_per_fault_then_over_all(tmp_path):
     """Repair's room differs between faults: each fault gets its own counts, then all together."""
     folder = tmp_path / "cells"
     folder.mkdir()
-    for c in (cell("mujoco", "cube_stack", "strict", 0, {"none": 14, "mortar": 14, "mortar-select": 20}),
-              cell("mujoco", "cube_stack", "strict", 0, {"none": 10, "mortar": 11, "mortar-select": 11}, fault="action-noise")):
+    for c in (cell("mujoco", "cube_stack", "strict", 0, {"none": 14, "mortar": 14, "mortar-select": 20,
+                                                         "mortar-select-sign": 14}),
+              cell("mujoco", "cube_stack", "strict", 0, {"none": 10, "mortar": 11, "mortar-select": 11,
+                                                         "mortar-select-sign": 18}, fault="action-noise")):
         (folder / f"{c['cell_id']}.json").write_text(json.dumps(c))
     assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
     section = (tmp_path / "out" / "REPORT.md").read_text().split("### The variants cell by cell")[1].split("\n#")[0]
@@ -248,7 +250,10 @@ def test_the_weak_cells_summary_comes_per_fault_then_over_all(tmp_path):
     assert "- MORTAR-select: on 1 of these cells, a significant gain on 1, a significant loss on 0" in none
     assert "- MORTAR-select: on 1 of these cells, a significant gain on 0, a significant loss on 0" in noisy
     assert "- MORTAR-select: on 2 of these cells, a significant gain on 1, a significant loss on 0" in overall
-    assert "a significant gain on 1 of 2 cells." in overall and "a significant gain on 0 of 1 cells." in noisy
+    assert "- MORTAR-select-sign: on 1 of these cells, a significant gain on 1, a significant loss on 0" in noisy
+    assert "- MORTAR-select-sign: on 1 of these cells, a significant gain on 0, a significant loss on 0" in none
+    # the bound: MORTAR-select gains on the fault-free cell, MORTAR-select-sign on the noisy one
+    assert "a significant gain on 2 of 2 cells." in overall and "a significant gain on 1 of 1 cells." in noisy
 
 
 def test_the_rq3_summary_counts_each_optimiser_cell_by_cell(tmp_path):
