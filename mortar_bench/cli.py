@@ -58,8 +58,9 @@ def _cmd_list(args: argparse.Namespace) -> int:
         status = "installed" if b["installed"] else f"missing {', '.join(b['missing'])} ({b['install']})"
         print(f"  {b['name']:<13} {status}  [{b['source']}]")
     print("Repairers")
+    width = max(len(r["name"]) for r in repairers)  # a user's repairer may have a longer name
     for r in repairers:
-        print(f"  {r['name']:<13} {r['description']}  [{r['source']}]")
+        print(f"  {r['name']:<{width}} {r['description']}  [{r['source']}]")
     return 0
 
 

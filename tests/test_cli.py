@@ -22,6 +22,18 @@ def test_list_json_has_every_task_and_backend(capsys):
     assert peg["specs"] == {"standard": "□[4s, 5s] (d <= 0.12)"}
 
 
+def test_list_table_aligns_every_repairer_description_whatever_the_name_length(capsys):
+    from mortar_bench.repairers import repairer_entries
+
+    assert main(["list"]) == 0
+    lines = capsys.readouterr().out.split("Repairers\n")[1].splitlines()
+    names = list(repairer_entries())
+    assert [line.split()[0] for line in lines] == names
+    width = max(map(len, names))
+    # every description starts in one column, just after the longest name and one space
+    assert {(line[2 + width], line[3 + width] != " ") for line in lines} == {(" ", True)}
+
+
 def test_rollout_json_is_one_object_and_nothing_else():
     proc = run("rollout", "--task", "point_reach", "--episodes", "2", "--json")
     assert proc.returncode == 0, proc.stderr
