@@ -11,10 +11,16 @@ policy and seed, 200 evaluation episodes per method). Measured inputs:
 - the fits, from those cells' time not spent in episodes, scaled by the dataset size.
 
 A sweep's longest single job bounds its wall time from below however many cores there are:
-a 5000-trajectory dataset is collected by one worker."""
+a 5000-trajectory dataset is collected by one worker.
+
+The same costs also price the committed grid (``results/cells``: its backends, cells and faults,
+at the ``standard`` profile) with all seven methods on this machine's own cores, which is what
+running every method on it here would take: its cells were made on another CPU and do not replay
+here, so they would be made anew."""
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -68,27 +74,50 @@ def measured_costs(cells: list[dict], bench: dict, rate_cells: list[dict] | None
             "fit_s_per_pair": float(np.sum(fit_seconds) / np.sum(pairs)), "cells_measured": len(done)}
 
 
-def project(costs: dict[str, Any], steps: dict[str, float]) -> dict[str, Any]:
-    """Core-hours and wall time of the paper-scale grid on NODES × CORES cores, from each
-    backend's seconds per control step (policy + env)."""
-    paper = PROFILES["paper"]
+@dataclass(frozen=True)
+class Grid:
+    """A grid to price: cells per backend, the faults they share one pipeline over (one
+    dataset, M and safety layer per policy and seed, whatever the fault), profile and cores."""
+
+    cells_per_backend: float
+    faults: int
+    profile: str
+    cores: int
+
+
+def paper_grid(backends: int = len(BACKENDS)) -> Grid:
+    return Grid(grid_cells() / backends, len(FAULTS), "paper", NODES * CORES)
+
+
+def committed_grid(cells: list[dict], cores: int = 2) -> Grid:
+    """The grid of a folder of cell files, at the profile it was made with."""
+    profiles = {c["config"]["profile"] for c in cells}
+    if len(profiles) != 1:
+        raise ValueError(f"the cells mix profiles ({', '.join(sorted(profiles))}); price one profile at a time")
+    backends = {c["config"]["backend"] for c in cells}
+    return Grid(len(cells) / len(backends), len({c["config"]["fault"] for c in cells}), profiles.pop(), cores)
+
+
+def project(costs: dict[str, Any], steps: dict[str, float], grid: Grid | None = None) -> dict[str, Any]:
+    """Core-hours of ``grid`` (the paper-scale grid on NODES × CORES cores by default), all of
+    :data:`METHODS` per cell, from each backend's seconds per control step (policy + env)."""
+    grid = grid or paper_grid(len(steps))
+    profile = PROFILES[grid.profile]
     horizon = next(iter(TASKS.values())).horizon
-    cells = grid_cells()
-    per_backend_cells = cells / len(steps)
     policies = len(TASKS) * ALGOS
-    out = {"cells": cells, "cores": NODES * CORES, "backends": {}}
+    out = {"cells": round(grid.cells_per_backend * len(steps)), "cores": grid.cores, "backends": {}}
     total = 0.0
     longest = 0.0
     for backend, step in steps.items():
         episode = horizon * step
-        data = policies * SEEDS * paper.trajectories * episode + policies * NOISE_PROBES * paper.pilot * episode
-        fits = per_backend_cells / len(FAULTS) * 2 * paper.trajectories * horizon * costs["fit_s_per_pair"]
-        evals = per_backend_cells * paper.episodes * sum(horizon * (step + costs["repair_s"][m]) for m in METHODS)
+        data = policies * SEEDS * profile.trajectories * episode + policies * NOISE_PROBES * profile.pilot * episode
+        fits = grid.cells_per_backend / grid.faults * 2 * profile.trajectories * horizon * costs["fit_s_per_pair"]
+        evals = grid.cells_per_backend * profile.episodes * sum(horizon * (step + costs["repair_s"][m]) for m in METHODS)
         core_seconds = data + fits + evals
         out["backends"][backend] = {"core_hours": core_seconds / 3600, "data_core_hours": data / 3600,
                                     "fit_core_hours": fits / 3600, "eval_core_hours": evals / 3600}
         total += core_seconds
-        longest = max(longest, paper.trajectories * episode)
+        longest = max(longest, profile.trajectories * episode)
     out["core_hours"] = total / 3600
     out["longest_job_hours"] = longest / 3600
     return out
@@ -138,7 +167,28 @@ def projection_table(scaling_cells: Path, bench_json: Path, speedups: dict[str, 
               f"MORTAR repairs {costs['mortar_repair_rate']:.1%} of steps (mean over "
               f"{'the grid cells of ' + str(rate_cells) if rated else 'the scaling cells'}), repair call means (µs): "
               + ", ".join(f"{m} {v * 1e6:.0f}" for m, v in costs["repair_s"].items()) + "."]
+    if rated:
+        lines += ["", *committed_table(rated, costs, steps, speedups.get("local", 2.0), rate_cells)]
     return "\n".join(lines) + "\n"
+
+
+def committed_table(cells: list[dict], costs: dict[str, Any], steps: dict[str, float], local_speedup: float,
+                    folder: Path) -> list[str]:
+    """Every method on the committed grid, on this machine's two cores with the local pool."""
+    grid = committed_grid(cells)
+    backends = sorted({c["config"]["backend"] for c in cells})
+    projected = project(costs, {b: steps[b] for b in backends}, grid)
+    wall = projected["core_hours"] / (grid.cores * local_speedup / 2)
+    lines = [f"The committed grid ({folder}: {len(cells)} cells, {', '.join(backends)}, {grid.faults} faults, "
+             f"`{grid.profile}` profile) with all {len(METHODS)} methods ({', '.join(METHODS)}), made anew on this "
+             f"machine's {grid.cores} cores (cells made on another CPU do not replay here):", "",
+             "| backend | data core-h | fit core-h | evaluation core-h | total core-h |", "|---|---|---|---|---|"]
+    for backend, b in projected["backends"].items():
+        lines.append(f"| {backend} | {b['data_core_hours']:.1f} | {b['fit_core_hours']:.1f} | "
+                     f"{b['eval_core_hours']:.1f} | {b['core_hours']:.1f} |")
+    lines += ["", f"Total {projected['core_hours']:.0f} core-hours: at the local 2-worker efficiency "
+                  f"({local_speedup / 2:.0%}) **{wall:.0f} h** of wall time."]
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:

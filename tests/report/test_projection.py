@@ -36,3 +36,26 @@ def test_step_factors_are_each_backends_step_over_mujocos(tmp_path):
     path = tmp_path / "step_speed.json"
     path.write_text(json.dumps({"benchmarks": rows}))
     assert step_factors(path) == {"mujoco": 1.0, "pybullet": 2.0, "robosuite": 10.0}
+
+
+def _cell(backend, fault, profile="standard"):
+    return {"config": {"backend": backend, "fault": fault, "profile": profile}}
+
+
+def test_the_committed_grid_is_priced_at_its_own_size_profile_and_cores():
+    from mortar_bench.report.projection import Grid, committed_grid
+
+    cells = [_cell(b, f) for b in ("mujoco", "pybullet") for f in ("none", "action-noise") for _ in range(48)]
+    grid = committed_grid(cells)
+    assert grid == Grid(cells_per_backend=96, faults=2, profile="standard", cores=2)
+    costs = {"repair_s": {m: 0.0 for m in METHODS}, "fit_s_per_pair": 1e-6}
+    out = project(costs, {"mujoco": 1e-3, "pybullet": 2e-3}, grid)
+    standard, horizon = PROFILES["standard"], 300
+    assert out["cells"] == 192 and out["cores"] == 2 and set(out["backends"]) == {"mujoco", "pybullet"}
+    assert out["backends"]["mujoco"]["eval_core_hours"] == pytest.approx(
+        96 * standard.episodes * len(METHODS) * horizon * 1e-3 / 3600)
+    # one M and one safety layer per policy and seed, shared by the two faults' cells
+    assert out["backends"]["mujoco"]["fit_core_hours"] == pytest.approx(
+        96 / 2 * 2 * standard.trajectories * horizon * 1e-6 / 3600)
+    with pytest.raises(ValueError, match=r"the cells mix profiles \(quick, standard\)"):
+        committed_grid([*cells, _cell("mujoco", "none", "quick")])
