@@ -168,7 +168,7 @@ def projection_table(scaling_cells: Path, bench_json: Path, speedups: dict[str, 
               f"{'the grid cells of ' + str(rate_cells) if rated else 'the scaling cells'}), repair call means (µs): "
               + ", ".join(f"{m} {v * 1e6:.0f}" for m, v in costs["repair_s"].items()) + "."]
     if rated:
-        lines += ["", *committed_table(rated, costs, steps, speedups.get("local", 2.0), rate_cells)]
+        lines += ["", *committed_table(rated, costs, steps, speedups["local"], rate_cells)]
     return "\n".join(lines) + "\n"
 
 
@@ -180,8 +180,8 @@ def committed_table(cells: list[dict], costs: dict[str, Any], steps: dict[str, f
     projected = project(costs, {b: steps[b] for b in backends}, grid)
     wall = projected["core_hours"] / (grid.cores * local_speedup / 2)
     lines = [f"The committed grid ({folder}: {len(cells)} cells, {', '.join(backends)}, {grid.faults} faults, "
-             f"`{grid.profile}` profile) with all {len(METHODS)} methods ({', '.join(METHODS)}), made anew on this "
-             f"machine's {grid.cores} cores (cells made on another CPU do not replay here):", "",
+             f"`{grid.profile}` profile) with all {len(METHODS)} methods ({', '.join(METHODS)}), every cell made "
+             f"from scratch on {grid.cores} cores at the measured costs:", "",
              "| backend | data core-h | fit core-h | evaluation core-h | total core-h |", "|---|---|---|---|---|"]
     for backend, b in projected["backends"].items():
         lines.append(f"| {backend} | {b['data_core_hours']:.1f} | {b['fit_core_hours']:.1f} | "
