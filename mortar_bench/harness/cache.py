@@ -21,18 +21,16 @@ DEFAULT_DIR = Path(".cache/harness")
 #: report never invalidates a dataset, editing a backend invalidates everything made with it
 _DATA = ("mortar_bench.tasks", "mortar_bench.backends", "mortar_bench.policies", "mortar_bench.env",
          "mortar_bench.rollout", "mortar_bench.mortar.collect", "mortar_bench.mortar.dataset")
+_EPISODES = (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers")
 CODE_OF: dict[str, tuple[str, ...]] = {
     "noise": _DATA,
     "dataset": _DATA,
     "branches": (*_DATA, "mortar_bench.mortar.branches"),
     "predictor": ("mortar_bench.mortar.predictor",),  # plus its dataset's key, which holds the dataset's code
     "safety_layer": ("mortar_bench.baselines.safeexp", "mortar_bench.tasks"),
-    "episodes": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
-    "bim_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
-    "cf_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
-    "select_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair", "mortar_bench.repairers"),
-    "sign_select_settings": (*_DATA, "mortar_bench.harness.faults", "mortar_bench.mortar.repair",
-                             "mortar_bench.repairers"),
+    "episodes": _EPISODES,
+    # settings chosen on validation episodes are made by the same code as the episodes
+    **dict.fromkeys(("bim_settings", "cf_settings", "select_settings", "sign_select_settings"), _EPISODES),
 }
 
 

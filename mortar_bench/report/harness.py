@@ -230,8 +230,9 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
 #: MORTAR's variants and the sham control, compared with Ori and MORTAR on the rows that carry them
 VARIANTS = ("mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign", "mortar-select-sign",
             "sham")
-#: the variants the weak-cell table sets beside MORTAR, cell by cell
-WEAK_VARIANTS = ("mortar+", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign", "mortar-select-sign")
+#: the variants the weak-cell table sets beside MORTAR, cell by cell: all but the carried patch
+#: on the noisy-data M (measured on two cells only) and the control
+WEAK_VARIANTS = tuple(m for m in VARIANTS if m not in ("mortar-carry", "sham"))
 WEAK_BELOW = 0.95  # Ori's success under which a cell counts as one where repair has room
 
 
