@@ -136,7 +136,7 @@ def _significance(s: dict[str, Any]) -> str:
     return f"+{s['gained']} −{s['lost']} p={s['p_value']:.2g}{star}"
 
 
-def _rows(groups: dict[tuple, dict[str, Any]], methods: list[str]):
+def carried_rows(groups: dict[tuple, dict[str, Any]], methods: list[str]):
     """(key, methods shown, pooled group) per table row. Each distinct set of ``methods`` that
     a key's cells carry makes a row of the cells carrying at least that set, largest set first:
     a method added to some seeds only (MORTAR+ on seed 0, say) gets a row of those seeds beside
@@ -157,8 +157,8 @@ def comparison_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]
     95 % Wilson interval, best per row in bold; then MORTAR against Ori on the same seeds
     (episodes gained + and lost −, exact McNemar p, * below 0.05).
 
-    A row pools only the seeds whose cells carry every method it shows (:func:`_rows`), so that
-    methods added to some seeds (RQ3's optimisers on one seed, say) are compared on the same
+    A row pools only the seeds whose cells carry every method it shows (:func:`carried_rows`), so
+    that methods added to some seeds (RQ3's optimisers on one seed, say) are compared on the same
     episodes as the others; ``rows_with`` keeps only the rows that show one of those methods."""
     methods = list(methods)
     header = ["backend", "task", "policy", "spec", "fault", "profile", "seeds", "episodes",
@@ -168,7 +168,7 @@ def comparison_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]
     if paper:
         header.append("paper " + " / ".join(LABELS.get(m, m) for m in methods))
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for key, shown, group in _rows(groups, methods):
+    for key, shown, group in carried_rows(groups, methods):
         backend, task, policy, spec, fault, profile = key
         if rows_with is not None and not shown & set(rows_with):
             continue

@@ -10,14 +10,15 @@ import numpy as np
 from mortar_bench.harness.results import read_cells, write_csv
 from mortar_bench.harness.stats import aggregate, mcnemar, probability_of_improvement
 from mortar_bench.io import write_atomic
-from mortar_bench.report.cells import (LABELS, POLICY_LABELS, comparison_table, fault_label, fault_name,
-                                       method_summary, method_times, pooled, timing_table)
+from mortar_bench.report.cells import (LABELS, POLICY_LABELS, carried_rows, comparison_table, fault_label,
+                                       fault_name, method_summary, method_times, pooled, timing_table)
 from mortar_bench.report.rq1 import DIAGNOSTIC_HEADER, DIAGNOSTIC_NOTE, DiagnosticSummary, diagnostic_columns
 
 RQ2_METHODS = ("none", "safeexp", "mortar")
 #: one colour per method in every plot
 COLOURS = {"none": "C0", "safeexp": "C1", "mortar": "C2", "mortar+": "C3", "nm3": "C4", "nm100": "C5", "co3": "C6",
-           "co100": "C7"}
+           "co100": "C7", "mortar-cf": "C8", "mortar-sign": "C9", "mortar-carry": "#aec7e8", "mortar-cf+": "#dbdb8d",
+           "mortar-select": "#98df8a", "mortar-select-sign": "#9edae5", "sham": "#c49c94"}
 REPAIR_NOTE = ("Share of steps repaired; in brackets, of the repaired steps, the share whose repaired action the "
                "method's own model predicts safe (M ≥ ψ_thres for MORTAR and the optimisers; for SafeExp the "
                "linearised constraint, whose projection lands on the boundary itself and, by the 1e-8 in its "
@@ -329,9 +330,12 @@ def targets(groups: dict[tuple, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _plot_success(groups: dict[tuple, dict], methods: list[str], path: Path) -> Path:
+def success_figure(groups: dict[tuple, dict], methods: list[str]):
     """One row of bars per backend and fault (whatever its parameters, as in the report's
-    sections): success with its interval per method."""
+    sections): success with its interval per method; a key that names the seeds it pools (as
+    :func:`rows_showing` gives) says so under its row. A row's bars are the methods it carries,
+    side by side, so that a method run on a few rows leaves no gaps in the others; the colours
+    (one per method, as in every plot) tell them apart."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -340,31 +344,57 @@ def _plot_success(groups: dict[tuple, dict], methods: list[str], path: Path) -> 
     def panel_of(key: tuple) -> tuple[str, str]:
         return key[0], fault_name(key[4])
 
+    def carried(key: tuple) -> list[str]:
+        return [m for m in methods if m in groups[key]["methods"]]
+
     panels = sorted({panel_of(k) for k in groups}, key=lambda p: (p[0], p[1] != "none", p[1]))
     widest = max(sum(1 for k in groups if panel_of(k) == panel) for panel in panels)
+    most = max(len(carried(k)) for k in groups)
     # at least an inch per group, so that its two-line label does not run into the next one
-    fig, axes = plt.subplots(len(panels), 1, figsize=(max(6.0, widest * max(1.0, 0.375 * len(methods))),
-                                                      3.2 * len(panels)), squeeze=False)
-    width = 0.8 / len(methods)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(max(6.0, widest * max(1.0, 0.375 * most)), 3.2 * len(panels)),
+                             squeeze=False)
+    width = 0.8 / most
+    handles: dict[str, Any] = {}
     for ax, panel in zip(axes[:, 0], panels):
         keys = sorted(k for k in groups if panel_of(k) == panel)
-        for i, m in enumerate(methods):
-            xs, ys, err = [], [], [[], []]
-            for j, key in enumerate(keys):
-                if m in groups[key]["methods"]:
-                    s = method_summary(groups[key]["methods"][m])
-                    xs.append(j + (i - (len(methods) - 1) / 2) * width)
-                    ys.append(s["rate"])
-                    err[0].append(s["rate"] - s["low"])
-                    err[1].append(s["high"] - s["rate"])
-            ax.bar(xs, ys, width, yerr=err, capsize=2, label=LABELS.get(m, m), color=COLOURS.get(m))
+        for j, key in enumerate(keys):
+            shown = carried(key)
+            for i, m in enumerate(shown):
+                s = method_summary(groups[key]["methods"][m])
+                handles[m] = ax.bar([j + (i - (len(shown) - 1) / 2) * width], [s["rate"]], width,
+                                    yerr=[[s["rate"] - s["low"]], [s["high"] - s["rate"]]], capsize=2,
+                                    label=LABELS.get(m, m), color=COLOURS.get(m))
         ax.set_xticks(range(len(keys)))
-        ax.set_xticklabels([f"{k[1]}\n{POLICY_LABELS.get(k[2], k[2])} {k[3]}" for k in keys], fontsize=7)
+        ax.set_xticklabels([f"{k[1]}\n{POLICY_LABELS.get(k[2], k[2])} {k[3]}" + (f"\nseeds {k[6]}" if len(k) > 6 else "")
+                            for k in keys], fontsize=7)
         ax.set_title(f"{panel[0]}, fault: {panel[1]}", fontsize=9)
         ax.set_ylabel("success (95 % CI)", fontsize=8)
         ax.set_ylim(0, 1.05)
-    axes[0, 0].legend(fontsize=8, ncol=len(methods), loc="lower center", bbox_to_anchor=(0.5, 1.12))
+    drawn = [m for m in methods if m in handles]
+    axes[0, 0].legend([handles[m] for m in drawn], [LABELS.get(m, m) for m in drawn], fontsize=8, ncol=len(drawn),
+                      loc="lower center", bbox_to_anchor=(0.5, 1.12))
     fig.tight_layout()
+    return fig
+
+
+def rows_showing(groups: dict[tuple, dict], methods: list[str], wanted: tuple[str, ...]) -> dict[tuple, dict]:
+    """The comparison table's rows that show one of ``wanted``, keyed by the row's key and the
+    seeds it pools: each set of ``methods`` that a row's seeds carry pools those seeds alone, so
+    that every bar stands on the same episodes (a variant run on seed 0 alone is set beside Ori
+    on seed 0, and one run on seed 1 gets its own group)."""
+    rows: dict[tuple, dict] = {}
+    for key, shown, group in carried_rows(groups, methods):
+        if shown & set(wanted):
+            seeds = ", ".join(str(s) for s in sorted(group["seeds"]))
+            # the methods the row shows only: the pooled group also holds those that some of its seeds carry
+            rows[(*key, seeds)] = {**group, "methods": {m: group["methods"][m] for m in methods if m in shown}}
+    return rows
+
+
+def _plot_success(groups: dict[tuple, dict], methods: list[str], path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig = success_figure(groups, methods)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -501,6 +531,13 @@ def write_report(folder: Path, out: Path) -> list[Path]:
                for c, f in extensions]) + "\n"]
     repairers = [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]
     written = [_plot_success(groups, rq2, plots / "success.png"), _plot_repair_time(cells, repairers, plots / "repair_time.png")]
-    sections += ["## Plots", "![success rates](plots/success.png)\n\n![repair time per step](plots/repair_time.png)"]
+    figures = "![success rates](plots/success.png)\n\n![repair time per step](plots/repair_time.png)"
+    for name, wanted, alt in (("rq3", RQ3_METHODS, "RQ3's optimisers beside Ori and MORTAR"),
+                              ("variants", ("none", "mortar", *VARIANTS), "MORTAR's variants beside Ori and MORTAR")):
+        shown = _methods_present([c for c in cells if c["status"] == "done"], wanted)
+        if chosen := rows_showing(groups, shown, tuple(wanted[2:])):
+            written.append(_plot_success(chosen, shown, plots / f"{name}.png"))
+            figures += f"\n\n![{alt}](plots/{name}.png)"
+    sections += ["## Plots", figures]
     report = write_atomic(out / "REPORT.md", "\n\n".join(s.rstrip("\n") for s in sections) + "\n")
     return [report, write_csv(cells, out / "cells.csv"), *written]

@@ -102,8 +102,10 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
         rows = list(csv.DictReader(handle))
     assert len(rows) == 4 * 3 + 4 + 1
     assert {r["method"] for r in rows} == {"none", "safeexp", "mortar", "sham", "mortar-carry", "nm3", ""}
-    for name in ("success.png", "repair_time.png"):
+    # the variants (the sham, MORTAR-carry) and PyBullet seed 0's NM(3) get their plots too
+    for name in ("success.png", "repair_time.png", "variants.png", "rq3.png"):
         assert (folder / "out" / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"](plots/{name})" in report
 
 
 def test_report_writes_beside_its_cell_folder_unless_told_otherwise(folder, capsys):
@@ -206,6 +208,38 @@ def test_the_weak_cells_table_tests_each_variant_on_its_own_cell(tmp_path):
     assert "can reach): a significant gain on 2 of 3 cells." in section
     assert "- MORTAR-select: on 1 of these cells, a significant gain on 1, a significant loss on 0; mean success 1.000" in section
     assert "carry every column" not in section  # no listed cell carries MORTAR+
+
+
+def test_the_variants_plot_sets_each_variant_beside_ori_on_the_seeds_that_carry_it():
+    """Seeds 0 and 1 carry mortar-cf, seed 0 alone mortar-cf+: one group of bars on seed 0 with
+    all four, one on both seeds without mortar-cf+ (Ori 30/40 there, 14/20 on seed 0); a row
+    without variants gets no panel."""
+    import matplotlib.pyplot as plt
+
+    from mortar_bench.report.cells import pooled
+    from mortar_bench.report.harness import VARIANTS, rows_showing, success_figure
+
+    cells = [cell("mujoco", "peg_in_hole", "standard", 0, {"none": 14, "mortar": 18, "mortar-cf": 16, "mortar-cf+": 20}),
+             cell("mujoco", "peg_in_hole", "standard", 1, {"none": 16, "mortar": 18, "mortar-cf": 12}),
+             cell("pybullet", "peg_in_hole", "standard", 0, {"none": 10, "mortar": 11})]
+    methods = ["none", "mortar", "mortar-cf", "mortar-cf+"]
+    fig = success_figure(rows_showing(pooled(cells), methods, VARIANTS), methods)
+    try:
+        assert [ax.get_title() for ax in fig.axes] == ["mujoco, fault: none"]
+        bars = [c for c in fig.axes[0].containers if hasattr(c, "patches")]
+        groups = [{c.get_label(): round(c[0].get_height(), 3) for c in bars
+                   if abs(c[0].get_x() + c[0].get_width() / 2 - row) < 0.5} for row in (0, 1)]
+        assert groups == [{"Ori": 0.7, "MORTAR": 0.9, "MORTAR-CF": 0.8, "MORTAR-CF+": 1.0},
+                          {"Ori": 0.75, "MORTAR": 0.9, "MORTAR-CF": 0.7}]
+        # each row's bars side by side, centred on it, whatever the other row carries
+        centres = sorted(c[0].get_x() + c[0].get_width() / 2 for c in bars if c[0].get_x() > 0.5)
+        assert np.allclose(centres, [1 - 0.2, 1.0, 1 + 0.2])
+        assert [t.get_text() for t in fig.axes[0].get_xticklabels()] == ["peg_in_hole\nPPO standard\nseeds 0",
+                                                                         "peg_in_hole\nPPO standard\nseeds 0, 1"]
+        assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["Ori", "MORTAR", "MORTAR-CF",
+                                                                                "MORTAR-CF+"]
+    finally:
+        plt.close(fig)
 
 
 def test_a_fault_gets_one_section_whatever_its_parameters(tmp_path):
