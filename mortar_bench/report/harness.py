@@ -532,10 +532,10 @@ def write_report(folder: Path, out: Path) -> list[Path]:
     repairers = [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]
     written = [_plot_success(groups, rq2, plots / "success.png"), _plot_repair_time(cells, repairers, plots / "repair_time.png")]
     figures = "![success rates](plots/success.png)\n\n![repair time per step](plots/repair_time.png)"
-    for name, wanted, alt in (("rq3", RQ3_METHODS, "RQ3's optimisers beside Ori and MORTAR"),
-                              ("variants", ("none", "mortar", *VARIANTS), "MORTAR's variants beside Ori and MORTAR")):
-        shown = _methods_present([c for c in cells if c["status"] == "done"], wanted)
-        if chosen := rows_showing(groups, shown, tuple(wanted[2:])):
+    for name, wanted, alt in (("rq3", RQ3_METHODS[2:], "RQ3's optimisers beside Ori and MORTAR"),
+                              ("variants", VARIANTS, "MORTAR's variants beside Ori and MORTAR")):
+        shown = _methods_present([c for c in cells if c["status"] == "done"], ("none", "mortar", *wanted))
+        if chosen := rows_showing(groups, shown, wanted):
             written.append(_plot_success(chosen, shown, plots / f"{name}.png"))
             figures += f"\n\n![{alt}](plots/{name}.png)"
     sections += ["## Plots", figures]
