@@ -330,12 +330,17 @@ def targets(groups: dict[tuple, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: groups of bars on one line of the success plots: a panel with more wraps onto further lines, so
+#: that the grid's figure stays readable at a page's width instead of growing sideways
+GROUPS_PER_LINE = 8
+
+
 def success_figure(groups: dict[tuple, dict], methods: list[str]):
     """One row of bars per backend and fault (whatever its parameters, as in the report's
-    sections): success with its interval per method; a key that names the seeds it pools (as
-    :func:`rows_showing` gives) says so under its row. A row's bars are the methods it carries,
-    side by side, so that a method run on a few rows leaves no gaps in the others; the colours
-    (one per method, as in every plot) tell them apart."""
+    sections), wrapped after :data:`GROUPS_PER_LINE` groups: success with its interval per
+    method; a key that names the seeds it pools (as :func:`rows_showing` gives) says so under its
+    row. A row's bars are the methods it carries, side by side, so that a method run on a few rows
+    leaves no gaps in the others; the colours (one per method, as in every plot) tell them apart."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -348,15 +353,20 @@ def success_figure(groups: dict[tuple, dict], methods: list[str]):
         return [m for m in methods if m in groups[key]["methods"]]
 
     panels = sorted({panel_of(k) for k in groups}, key=lambda p: (p[0], p[1] != "none", p[1]))
-    widest = max(sum(1 for k in groups if panel_of(k) == panel) for panel in panels)
+    lines: list[tuple[str, list[tuple]]] = []
+    for panel in panels:
+        keys = sorted(k for k in groups if panel_of(k) == panel)
+        for start in range(0, len(keys), GROUPS_PER_LINE):
+            title = f"{panel[0]}, fault: {panel[1]}" + (" (continued)" if start else "")
+            lines.append((title, keys[start:start + GROUPS_PER_LINE]))
+    widest = max(len(keys) for _, keys in lines)
     most = max(len(carried(k)) for k in groups)
     # at least an inch per group, so that its two-line label does not run into the next one
-    fig, axes = plt.subplots(len(panels), 1, figsize=(max(6.0, widest * max(1.0, 0.375 * most)), 3.2 * len(panels)),
+    fig, axes = plt.subplots(len(lines), 1, figsize=(max(6.0, widest * max(1.0, 0.375 * most)), 3.2 * len(lines)),
                              squeeze=False)
     width = 0.8 / most
     handles: dict[str, Any] = {}
-    for ax, panel in zip(axes[:, 0], panels):
-        keys = sorted(k for k in groups if panel_of(k) == panel)
+    for ax, (title, keys) in zip(axes[:, 0], lines):
         for j, key in enumerate(keys):
             shown = carried(key)
             for i, m in enumerate(shown):
@@ -367,7 +377,8 @@ def success_figure(groups: dict[tuple, dict], methods: list[str]):
         ax.set_xticks(range(len(keys)))
         ax.set_xticklabels([f"{k[1]}\n{POLICY_LABELS.get(k[2], k[2])} {k[3]}" + (f"\nseeds {k[6]}" if len(k) > 6 else "")
                             for k in keys], fontsize=7)
-        ax.set_title(f"{panel[0]}, fault: {panel[1]}", fontsize=9)
+        ax.set_xlim(-0.5, widest - 0.5)
+        ax.set_title(title, fontsize=9)
         ax.set_ylabel("success (95 % CI)", fontsize=8)
         ax.set_ylim(0, 1.05)
     drawn = [m for m in methods if m in handles]

@@ -242,6 +242,28 @@ def test_the_variants_plot_sets_each_variant_beside_ori_on_the_seeds_that_carry_
         plt.close(fig)
 
 
+def test_a_panel_of_many_rows_wraps_onto_lines_of_the_same_scale():
+    """Ten rows of one backend and fault: eight on the first line, two on a continued one whose
+    bars are as wide as the first line's, so that the figure keeps to a page's width."""
+    import matplotlib.pyplot as plt
+
+    from mortar_bench.report.cells import pooled
+    from mortar_bench.report.harness import GROUPS_PER_LINE, success_figure
+
+    tasks = ("ball_balance", "ball_catch", "cube_stack", "peg_in_hole", "point_reach")
+    cells = [cell("mujoco", task, spec, 0, {"none": 14, "mortar": 16}) for task in tasks for spec in ("standard", "strict")]
+    fig = success_figure(pooled(cells), ["none", "mortar"])
+    try:
+        assert GROUPS_PER_LINE == 8
+        assert [ax.get_title() for ax in fig.axes] == ["mujoco, fault: none", "mujoco, fault: none (continued)"]
+        assert [len(ax.get_xticks()) for ax in fig.axes] == [8, 2]
+        assert [t.get_text().split("\n")[0] for t in fig.axes[1].get_xticklabels()] == ["point_reach", "point_reach"]
+        assert fig.axes[0].get_xlim() == fig.axes[1].get_xlim() == (-0.5, 7.5)
+        assert fig.get_size_inches()[0] == 8.0
+    finally:
+        plt.close(fig)
+
+
 def test_a_fault_gets_one_section_whatever_its_parameters(tmp_path):
     """action-noise takes each policy's own σ: its rows differ in the fault's parameters, and
     still share one section (one row each), not one section per σ."""
