@@ -461,7 +461,9 @@ def write_report(folder: Path, out: Path) -> list[Path]:
     plots = out / "plots"
     plots.mkdir(parents=True, exist_ok=True)
     rq2 = _methods_present(cells, RQ2_METHODS)
-    rq3 = _methods_present(cells, RQ3_METHODS)
+    fault_free = [c for c in cells if c["fault"]["name"] == "none"]
+    # RQ3's section is the paper's setting, the original policies: cells under a fault get their own
+    rq3 = _methods_present(fault_free, RQ3_METHODS)
     baseline = {k: g for k, g in groups.items() if k[4] == "none"}
     # one section per fault, whatever its parameters (action-noise takes each policy's own σ)
     faults = sorted({fault_name(k[4]) for k in groups} - {"none"})
@@ -490,7 +492,7 @@ def write_report(folder: Path, out: Path) -> list[Path]:
          "A diagnostic beside a null result is a lead, not a cause. Diagnostics are means over the row's seeds."),
         "### Aggregates", aggregates(baseline, rq2) if baseline else "–\n",
     ]
-    variants = _methods_present([c for c in cells if c["fault"]["name"] == "none"], ("none", "mortar", *VARIANTS))
+    variants = _methods_present(fault_free, ("none", "mortar", *VARIANTS))
     if len(variants) > 2:
         sections += ["## MORTAR variants and the sham control",
                      comparison_table(baseline, variants, paper=False, rows_with=VARIANTS),
@@ -518,7 +520,7 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         sections += ["### RQ1 of mortar-sign's predictors beside the paper's M (test split)", sign_rq1_table(cells)]
     if len(rq3) > 2:
         sections += ["## RQ3: optimisers for MORTAR's repair problem",
-                     comparison_table(baseline, rq3, rows_with=RQ3_METHODS[2:]), rq3_summary(cells),
+                     comparison_table(baseline, rq3, rows_with=RQ3_METHODS[2:]), rq3_summary(fault_free),
                      timing_table(baseline, rq3)]
     if len({k[0] for k in groups}) > 1:
         sections += ["## Across simulators", cross_backend_table(baseline, rq2)]
@@ -530,6 +532,8 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         if any("mortar" in g["methods"] for g in rows.values()):
             sections += [f"### Where MORTAR helps, and why, under {fault}", where_and_why(rows),
                          f"### Aggregates under {fault}", aggregates(rows, _methods_present(under_fault, RQ2_METHODS))]
+        if len(_methods_present(under_fault, RQ3_METHODS)) > 2:
+            sections += [f"### RQ3's optimisers under {fault}", rq3_summary(under_fault)]
         fault_variants = _methods_present(under_fault, ("none", "mortar", *VARIANTS))
         if len(fault_variants) > 2:
             sections += [f"### MORTAR variants and the sham control under {fault}",

@@ -331,6 +331,25 @@ def test_the_rq3_summary_counts_each_optimiser_cell_by_cell(tmp_path):
     assert "best repairer per cell" not in section
 
 
+def test_the_rq3_summary_of_each_fault_counts_that_fault_s_cells_alone(tmp_path):
+    """A fault-free cell and one under action-noise, each with an optimiser: RQ3's section (the
+    paper's setting) counts the first, the fault's own subsection the second, neither both."""
+    folder = tmp_path / "cells"
+    folder.mkdir()
+    for c in (cell("mujoco", "point_reach", "strict", 0, {"none": 10, "mortar": 16, "nm100": 4}),
+              cell("mujoco", "point_reach", "strict", 0, {"none": 10, "mortar": 12, "nm100": 17}, fault="action-noise")):
+        (folder / f"{c['cell_id']}.json").write_text(json.dumps(c))
+    assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
+    report = (tmp_path / "out" / "REPORT.md").read_text()
+    fault_free = report.split("## RQ3")[1].split("\n#")[0]
+    assert "Per cell (1 cells carry an optimiser;" in fault_free
+    assert "- NM(100): on 1 of these cells, a significant gain on 0, a significant loss on 1; mean success 0.200" in fault_free
+    noisy = report.split("### RQ3's optimisers under action-noise\n")[1].split("\n#")[0]
+    assert "Per cell (1 cells carry an optimiser;" in noisy
+    assert "- NM(100): on 1 of these cells, a significant gain on 1, a significant loss on 0; mean success 0.850" in noisy
+    assert "### RQ3's optimisers under" not in report.split("## Fault: action-noise")[0]
+
+
 def test_the_per_step_times_are_means_over_all_steps_with_the_median_beside():
     """An optimiser that repairs one step in ten: its median is the monitor call alone (20 µs),
     its mean (20 + 0.1 × 3000 = 320 µs) what a step costs on average, and the overhead follows the
