@@ -86,8 +86,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     args.tasks = list(TASKS) if args.tasks == ["all"] else args.tasks
     args.policies = [p if p == "scripted" or p.startswith("zoo:") else f"zoo:{p}" for p in args.algos]
     configs = cell_configs(args)
+    terminal = sys.stderr.isatty()
     summary = sweep(configs, Path(args.out), args.executor, args.jobs, args.address, cache_dir=args.cache,
-                    fresh=args.fresh, progress=sys.stderr.isatty())
+                    fresh=args.fresh, progress=terminal,
+                    log=None if terminal else lambda line: print(line, file=sys.stderr, flush=True))
     if args.json:
         print(json.dumps({"cells": len(configs), **summary.as_dict()}))
     else:
@@ -111,7 +113,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_cell_arguments(p: argparse.ArgumentParser) -> None:
+def add_cell_arguments(p: argparse.ArgumentParser, seeds: int) -> None:
     from mortar_bench.harness.cell import DEFAULT_METHODS
     from mortar_bench.harness.faults import FAULTS
     from mortar_bench.harness.profiles import PROFILES
@@ -120,7 +122,7 @@ def add_cell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--methods", type=csv_list, default=list(DEFAULT_METHODS),
                    help=f"comma-separated repairers, 'none' first (default: {','.join(DEFAULT_METHODS)}; "
                         "see `mortar-bench list`)")
-    p.add_argument("--seeds", type=int, default=1, help="pipeline seeds per cell (default: 1)")
+    p.add_argument("--seeds", type=int, default=seeds, help=f"pipeline seeds per cell (default: {seeds})")
     p.add_argument("--seed", type=int, default=0, help="first pipeline seed (default: 0)")
     p.add_argument("--profile", default="quick", help=f"one of: {', '.join(PROFILES)} (default: quick)")
     p.add_argument("--fresh", action="store_true", help="ignore cached datasets, models and finished cells")
@@ -142,7 +144,7 @@ def register(sub) -> None:
                    help="comma-separated: zoo:ppo, zoo:trpo, scripted (default: zoo:ppo)")
     p.add_argument("--fault", default="none", help=f"one of: {', '.join(FAULTS)}, optionally NAME:key=value,... "
                                                    "(default: none, the paper's RQ2)")
-    add_cell_arguments(p)
+    add_cell_arguments(p, seeds=1)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("sweep", help="many cells on a local process pool or a Ray cluster (resumable)",
@@ -155,8 +157,8 @@ def register(sub) -> None:
                                                                      "(default: none)")
     p.add_argument("--executor", default="local", help="local (a process pool) or ray (default: local)")
     p.add_argument("--address", default=None, help="Ray cluster address, e.g. auto (default: start a local Ray)")
-    add_cell_arguments(p)
-    p.set_defaults(func=cmd_sweep, seeds=3)
+    add_cell_arguments(p, seeds=3)  # the grid's
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("report", help="results/REPORT.md and its plots from cell files")
     p.add_argument("folder", nargs="?", default=COMMITTED_CELLS,

@@ -170,9 +170,20 @@ def make_executor(kind: str, workers: int, address: str | None):
 
 # -- the sweep -------------------------------------------------------------------------------
 
+def _cell_line(cell_id: str, finished: int, total: int, seconds: float, status: str) -> str:
+    """``sweep: cells 3/12, CELL done; 4.0 min so far, about 12 min left``: the time left
+    extrapolates the cells finished so far, which is all a sweep of unequal cells can go on."""
+    left = seconds / finished * (total - finished)
+    return (f"sweep: cells {finished}/{total}, {cell_id} {status}; {seconds / 60:.1f} min so far, "
+            f"about {left / 60:.0f} min left")
+
+
 def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local", workers: int = 1,
           address: str | None = None, cache_dir: str | Path = DEFAULT_DIR, fresh: bool = False,
-          progress: bool = False) -> SweepSummary:
+          progress: bool = False, log: Callable[[str], Any] | None = None) -> SweepSummary:
+    """Run ``configs`` on ``executor``; ``progress`` draws bars (a terminal), ``log`` takes one
+    line per finished cell with the estimated time left (a log file, where a bar shows nothing
+    until the sweep ends)."""
     out, summary, start = Path(out), SweepSummary(), time.perf_counter()
     for config in configs:
         config.validate()
@@ -198,7 +209,8 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
                 pass
         args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir), e) for c, e in zip(todo, earlier)]
         bar = tqdm(total=len(todo), desc="sweep: cells", unit="cell", disable=not progress)
-        for i, result, err in pool.map_unordered(cell_task, args):
+        cells_start = time.perf_counter()
+        for finished, (i, result, err) in enumerate(pool.map_unordered(cell_task, args), start=1):
             config = todo[i]
             if err is not None and isinstance(err, pool.lost_errors):
                 summary.lost.append(config.cell_id)
@@ -214,6 +226,10 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
                 else:
                     summary.failed[config.cell_id] = result["reason"]
             bar.update(1)
+            if log is not None:
+                log(_cell_line(config.cell_id, finished, len(todo), time.perf_counter() - cells_start,
+                               "lost" if config.cell_id in summary.lost else
+                               "failed" if config.cell_id in summary.failed else "done"))
         bar.close()
     except KeyboardInterrupt:
         pool.close(wait=False)  # the finished cells are on disk; running ones are abandoned

@@ -95,6 +95,30 @@ def test_ray_gives_the_same_cell_files_as_the_local_pool(local_run, tmp_path):
         assert json.dumps(remote[name], sort_keys=True) == json.dumps(local[name], sort_keys=True), name
 
 
+def test_a_sweep_into_a_log_file_writes_a_line_per_finished_cell(local_run, tmp_path, capsys):
+    """Where stderr is no terminal (a log file; pytest's capture), `mortar-bench sweep` says
+    each cell as it finishes, counting the cells that run, not those finished before."""
+    import shutil
+
+    from mortar_bench.cli import main
+
+    out, cache, _ = local_run
+    shutil.copytree(out, tmp_path / "cells")
+    (tmp_path / "cells" / f"{CONFIGS[1].cell_id}.json").unlink()
+    assert main(["sweep", "--backends", "mujoco", "--tasks", "point_reach", "--algos", "scripted", "--profile", "smoke",
+                 "--seeds", "1", "--out", str(tmp_path / "cells"), "--cache", str(cache), "--jobs", "1"]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("sweep: cells")]
+    assert len(lines) == 1
+    assert lines[0].startswith(f"sweep: cells 1/1, {CONFIGS[1].cell_id} done; ")
+    assert lines[0].endswith("min so far, about 0 min left")
+
+
+def test_the_time_left_extrapolates_the_cells_finished_so_far():
+    from mortar_bench.harness.sweep import _cell_line
+
+    assert _cell_line("c", 3, 12, 360.0, "failed") == "sweep: cells 3/12, c failed; 6.0 min so far, about 18 min left"
+
+
 def test_a_failing_cell_is_recorded_and_rerun_the_others_go_on(tmp_path, monkeypatch):
     real = sweep_module.run_cell
 

@@ -127,6 +127,17 @@ def test_run_and_sweep_keep_a_users_cells_out_of_the_committed_grid():
     assert "runs/" in gitignore
 
 
+def test_each_command_s_help_gives_its_own_default_number_of_seeds():
+    from mortar_bench.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["run", "--task", "cube_stack"]).seeds == 1
+    assert parser.parse_args(["sweep"]).seeds == 3
+    for command, seeds in (("run", 1), ("sweep", 3)):
+        sub = next(a for a in parser._subparsers._group_actions[0].choices.values() if a.prog.endswith(f" {command}"))
+        assert f"pipeline seeds per cell (default: {seeds})" in " ".join(sub.format_help().split())
+
+
 def test_report_of_an_empty_folder_says_what_to_run(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
     err = capsys.readouterr().err
