@@ -286,7 +286,8 @@ def rq3_summary(cells: list[dict]) -> str:
                     key=lambda c: c["cell_id"])
     methods = ["none", *_methods_present(chosen, RQ3_METHODS[1:])]
     outcomes = [_outcomes(c, methods[1:]) for c in chosen]
-    lines = [f"Per cell ({len(chosen)} cells carry an optimiser; exact McNemar against Ori on the cell's own "
+    carry = "1 cell carries" if len(chosen) == 1 else f"{len(chosen)} cells carry"
+    lines = [f"Per cell ({carry} an optimiser; exact McNemar against Ori on the cell's own "
              "episodes, 95 %):", "", *_weak_summary(chosen, outcomes, methods, bound=False)]
     return "\n".join(lines) + "\n"
 

@@ -353,10 +353,10 @@ def test_the_rq3_summary_of_each_fault_counts_that_fault_s_cells_alone(tmp_path)
     assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
     report = (tmp_path / "out" / "REPORT.md").read_text()
     fault_free = report.split("## RQ3")[1].split("\n#")[0]
-    assert "Per cell (1 cells carry an optimiser;" in fault_free
+    assert "Per cell (1 cell carries an optimiser;" in fault_free
     assert "- NM(100): on 1 of these cells, a significant gain on 0, a significant loss on 1; mean success 0.200" in fault_free
     noisy = report.split("### RQ3's optimisers under action-noise\n")[1].split("\n#")[0]
-    assert "Per cell (1 cells carry an optimiser;" in noisy
+    assert "Per cell (1 cell carries an optimiser;" in noisy
     assert "- NM(100): on 1 of these cells, a significant gain on 1, a significant loss on 0; mean success 0.850" in noisy
     assert "### RQ3's optimisers under" not in report.split("## Fault: action-noise")[0]
 
