@@ -465,6 +465,8 @@ def write_report(folder: Path, out: Path) -> list[Path]:
     fault_free = [c for c in cells if c["fault"]["name"] == "none"]
     # RQ3's section is the paper's setting, the original policies: cells under a fault get their own
     rq3 = _methods_present(fault_free, RQ3_METHODS)
+    # what the repairs did and what they cost, of every repairer under any fault
+    repairers = [m for m in dict.fromkeys(rq2 + _methods_present(cells, RQ3_METHODS)) if m != "none"]
     baseline = {k: g for k, g in groups.items() if k[4] == "none"}
     # one section per fault, whatever its parameters (action-noise takes each policy's own σ)
     faults = sorted({fault_name(k[4]) for k in groups} - {"none"})
@@ -483,7 +485,7 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         "## RQ2: the original policies (no fault)",
         comparison_table(baseline, rq2) if baseline else "No fault-free cells.\n", SAFEEXP_NOTE,
         "### Per-step time", timing_table(baseline or groups, rq2),
-        "### What the repairs did", repair_diagnostics(cells, [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]),
+        "### What the repairs did", repair_diagnostics(cells, repairers),
         REPAIR_NOTE,
         "### Targets", targets(baseline),
         "### Where MORTAR helps, and why", where_and_why(baseline),
@@ -545,7 +547,6 @@ def write_report(folder: Path, out: Path) -> list[Path]:
             [f"- `{c['cell_id']}`: {c['reason']}" for c in failed]
             + [f"- `{c['cell_id']}`, adding {', '.join(f['methods'])}: {f['reason']} (its other methods stand)"
                for c, f in extensions]) + "\n"]
-    repairers = [m for m in dict.fromkeys(rq2 + rq3) if m != "none"]
     written = [_plot_success(groups, rq2, plots / "success.png"), _plot_repair_time(cells, repairers, plots / "repair_time.png")]
     figures = "![success rates](plots/success.png)\n\n![repair time per step](plots/repair_time.png)"
     for name, wanted, alt in (("rq3", RQ3_METHODS[2:], "RQ3's optimisers beside Ori and MORTAR"),

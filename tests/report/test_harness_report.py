@@ -361,6 +361,35 @@ def test_the_rq3_summary_of_each_fault_counts_that_fault_s_cells_alone(tmp_path)
     assert "### RQ3's optimisers under" not in report.split("## Fault: action-noise")[0]
 
 
+def test_an_optimiser_run_under_a_fault_alone_is_still_among_the_repairs_and_their_times(tmp_path):
+    """RQ3's section is fault-free, but what the repairs did and what they cost covers every
+    repairer: NM(100) on an action-noise cell alone gets its column and its curve."""
+    from mortar_bench.report import harness
+
+    folder = tmp_path / "cells"
+    folder.mkdir()
+    for c in (cell("mujoco", "point_reach", "strict", 0, {"none": 10, "mortar": 16}),
+              cell("mujoco", "point_reach", "strict", 0, {"none": 10, "mortar": 12, "nm100": 17}, fault="action-noise")):
+        (folder / f"{c['cell_id']}.json").write_text(json.dumps(c))
+    plotted = []
+    real = harness._plot_repair_time
+
+    def spy(cells, methods, path):
+        plotted.append(list(methods))
+        return real(cells, methods, path)
+
+    harness._plot_repair_time = spy
+    try:
+        assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
+    finally:
+        harness._plot_repair_time = real
+    report = (tmp_path / "out" / "REPORT.md").read_text()
+    assert "## RQ3: " not in report
+    repairs = report.split("### What the repairs did\n")[1].split("\n#")[0]
+    assert "NM(100) repaired steps (reach ψ_thres, gain, shift/σ)" in repairs
+    assert plotted == [["mortar", "nm100"]]
+
+
 def test_the_per_step_times_are_means_over_all_steps_with_the_median_beside():
     """An optimiser that repairs one step in ten: its median is the monitor call alone (20 µs),
     its mean (20 + 0.1 × 3000 = 320 µs) what a step costs on average, and the overhead follows the
