@@ -211,9 +211,10 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
         bar = tqdm(total=len(todo), desc="sweep: cells", unit="cell", disable=not progress)
         cells_start = time.perf_counter()
         for finished, (i, result, err) in enumerate(pool.map_unordered(cell_task, args), start=1):
-            config = todo[i]
+            config, status = todo[i], "failed"
             if err is not None and isinstance(err, pool.lost_errors):
                 summary.lost.append(config.cell_id)
+                status = "lost"
             elif err is not None:  # the task itself could not run: recorded, the sweep goes on
                 last = traceback.format_exception_only(type(err), err)[-1].strip()
                 failed = CellResult(config, "failed", f"{type(err).__name__} in the worker: {last}")
@@ -223,13 +224,12 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
                 write_result(out, config, result, earlier[i])
                 if result["status"] == "done":
                     summary.done.append(config.cell_id)
+                    status = "done"
                 else:
                     summary.failed[config.cell_id] = result["reason"]
             bar.update(1)
             if log is not None:
-                log(_cell_line(config.cell_id, finished, len(todo), time.perf_counter() - cells_start,
-                               "lost" if config.cell_id in summary.lost else
-                               "failed" if config.cell_id in summary.failed else "done"))
+                log(_cell_line(config.cell_id, finished, len(todo), time.perf_counter() - cells_start, status))
         bar.close()
     except KeyboardInterrupt:
         pool.close(wait=False)  # the finished cells are on disk; running ones are abandoned

@@ -361,7 +361,7 @@ def test_the_rq3_summary_of_each_fault_counts_that_fault_s_cells_alone(tmp_path)
     assert "### RQ3's optimisers under" not in report.split("## Fault: action-noise")[0]
 
 
-def test_an_optimiser_run_under_a_fault_alone_is_still_among_the_repairs_and_their_times(tmp_path):
+def test_an_optimiser_run_under_a_fault_alone_is_still_among_the_repairs_and_their_times(tmp_path, monkeypatch):
     """RQ3's section is fault-free, but what the repairs did and what they cost covers every
     repairer: NM(100) on an action-noise cell alone gets its column and its curve."""
     from mortar_bench.report import harness
@@ -378,11 +378,8 @@ def test_an_optimiser_run_under_a_fault_alone_is_still_among_the_repairs_and_the
         plotted.append(list(methods))
         return real(cells, methods, path)
 
-    harness._plot_repair_time = spy
-    try:
-        assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
-    finally:
-        harness._plot_repair_time = real
+    monkeypatch.setattr(harness, "_plot_repair_time", spy)
+    assert main(["report", str(folder), "--out", str(tmp_path / "out")]) == 0
     report = (tmp_path / "out" / "REPORT.md").read_text()
     assert "## RQ3: " not in report
     repairs = report.split("### What the repairs did\n")[1].split("\n#")[0]
