@@ -448,7 +448,8 @@ def _provenance(cells: list[dict]) -> str:
         digests.setdefault(c.get("code_digest", "?")[:12], []).append(where)
         for extension in c.get("extensions", []):
             digests.setdefault(extension["code_digest"][:12], []).append(f"{where} ({', '.join(extension['methods'])})")
-    code = "; ".join(f"`{d}` ({len(v)} cells: {', '.join(sorted(set(v)))})" for d, v in sorted(digests.items()))
+    code = "; ".join(f"`{d}` ({len(v)} cell{'s' * (len(v) != 1)}: {', '.join(sorted(set(v)))})"
+                     for d, v in sorted(digests.items()))
     dates = sorted(c.get("machine", {}).get("date", "?") for c in cells)
     return (f"{len(cells)} cell files ({sum(c['status'] == 'done' for c in cells)} done); profiles: {', '.join(profiles)}; "
             f"code: {', '.join(versions)}, code digests {code}; machines: {'; '.join(machines)}; made {dates[0]} to {dates[-1]}.")

@@ -95,8 +95,8 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     assert "### Where MORTAR helps, and why, under delay" in delay and "### Aggregates under delay" in delay
     assert "a significant gain on 0 of 1 rows, a significant loss on 0, no significant change on 1" in delay
     # a method added to a finished cell later is listed under the code that made it
-    assert "`abcdefabcdef` (1 cells: pybullet peg_in_hole)" in report
-    assert "`feedfacecafe` (1 cells: pybullet peg_in_hole (sham))" in report
+    assert "`abcdefabcdef` (1 cell: pybullet peg_in_hole)" in report
+    assert "`feedfacecafe` (1 cell: pybullet peg_in_hole (sham))" in report
     assert "noise search: boom" in report and "CPU X, 2 cores" in report
     with open(folder / "out" / "cells.csv") as handle:
         rows = list(csv.DictReader(handle))
