@@ -33,7 +33,8 @@ class Artefacts:
     on validation seeds among :data:`SELECTABLE` (``select_settings``, for ``mortar-select``), and
     M fitted to the sign of ψ on rank-scaled observations (``sign_predictor``, for
     ``mortar-sign``) with the choice among :data:`SIGN_SELECTABLE` (``sign_select_settings``, for
-    ``mortar-select-sign``). ``alpha`` is
+    ``mortar-select-sign``), and the choice among :data:`NM_SELECTABLE` (``nm_select_settings``, for
+    ``mortar-select-nm``). ``alpha`` is
     the patch scale α every predictor-based repairer applies (paper §3.3), so that a study of
     α (``repair-eval --alpha``) goes through the same factories as the harness."""
 
@@ -45,6 +46,7 @@ class Artefacts:
     select_settings: dict[str, Any] | None = None
     sign_predictor: FastPredictor | None = None
     sign_select_settings: dict[str, Any] | None = None
+    nm_select_settings: dict[str, Any] | None = None
     alpha: float = ALPHA
 
     def need(self, what: str, method: str) -> Any:
@@ -105,6 +107,11 @@ SELECTABLE = ("none", "mortar", "mortar-cf")
 #: what mortar-select-sign chooses among: the two monitors fitted on the same noisy dataset,
 #: which under action-noise gain on different cells, and no counterfactual branches to collect
 SIGN_SELECTABLE = ("none", "mortar", "mortar-sign")
+#: what mortar-select-nm chooses among: MORTAR's few short steps, or its repair problem solved to
+#: the end by Nelder-Mead (NM(100)), which under action-noise takes the noise back out of the
+#: action where 3 × 0.1 cannot and without a fault follows M's error off course; Nelder-Mead
+#: rather than COBYLA because its repair costs a tenth as much per step
+NM_SELECTABLE = ("none", "mortar", "nm100")
 
 
 def _selected(method: str, settings: str, candidates: tuple[str, ...]) -> Factory:
@@ -172,6 +179,10 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
     RepairerEntry("mortar-select-sign", _selected("mortar-select-sign", "sign_select_settings", SIGN_SELECTABLE),
                   "whichever of not repairing, MORTAR and mortar-sign does best on the cell's validation seeds "
                   "(not repairing wins ties)", needs=("predictor", "sign_predictor", "sign_select_settings")),
+    RepairerEntry("mortar-select-nm", _selected("mortar-select-nm", "nm_select_settings", NM_SELECTABLE),
+                  "whichever of not repairing, MORTAR and MORTAR's repair problem solved by Nelder-Mead (NM(100)) "
+                  "does best on the cell's validation seeds (not repairing wins ties)",
+                  needs=("predictor", "nm_select_settings")),
     RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham"), alpha=artefacts.alpha),
                   "control: MORTAR's monitor and step budget with random step signs instead of ∇ₐM's",
                   needs=("predictor",)),

@@ -24,7 +24,7 @@ from mortar_bench.harness.profiles import Profile, get_profile
 from mortar_bench.harness.stats import mcnemar, wilson
 from mortar_bench.mortar.repair import PSI_THRES
 from mortar_bench.parallel import map_chunks, one_thread
-from mortar_bench.repairers import SELECTABLE, SIGN_SELECTABLE, artefacts_needed, repairer_entries
+from mortar_bench.repairers import NM_SELECTABLE, SELECTABLE, SIGN_SELECTABLE, artefacts_needed, repairer_entries
 
 #: seeds: a pipeline seed's dataset, then evaluation, apart from each other and from the
 #: noise search's pilot seeds (1,000,000 + i); seed s uses [s·10⁷, s·10⁷ + 10⁶)
@@ -44,10 +44,12 @@ CF_CANDIDATES = ({"epsilon": 0.1, "iterations": 3}, {"epsilon": 0.0, "iterations
 #: mortar-select's candidates (repairers.SELECTABLE): not repairing first, so it wins ties
 SELECT_CANDIDATES = tuple({"method": m} for m in SELECTABLE)
 SIGN_SELECT_CANDIDATES = tuple({"method": m} for m in SIGN_SELECTABLE)
+NM_SELECT_CANDIDATES = tuple({"method": m} for m in NM_SELECTABLE)
 #: each setting tuned on validation seeds: its repairer and candidates
 TUNED = {"bim_settings": ("mortar+", BIM_CANDIDATES), "cf_settings": ("mortar-cf+", CF_CANDIDATES),
          "select_settings": ("mortar-select", SELECT_CANDIDATES),
-         "sign_select_settings": ("mortar-select-sign", SIGN_SELECT_CANDIDATES)}
+         "sign_select_settings": ("mortar-select-sign", SIGN_SELECT_CANDIDATES),
+         "nm_select_settings": ("mortar-select-nm", NM_SELECT_CANDIDATES)}
 CHUNK = 10  # episodes per worker task
 NOISE_BAND = (0.4, 0.8)  # noisy success the dataset aims at (paper Table 3)
 #: quantiles of the per-step times kept in a result, for distribution plots
@@ -224,6 +226,7 @@ class _Evaluation:
     select_settings: tuple[tuple[str, Any], ...] | None = None
     sign_predictor: str | None = None
     sign_select_settings: tuple[tuple[str, Any], ...] | None = None
+    nm_select_settings: tuple[tuple[str, Any], ...] | None = None
 
     def _repairer(self, method: str, loaded: dict[str, Any]):
         from mortar_bench.baselines.safeexp import SafetyLayer
@@ -239,7 +242,8 @@ class _Evaluation:
                 cf_settings=dict(self.cf_settings) if self.cf_settings else None,
                 select_settings=dict(self.select_settings) if self.select_settings else None,
                 sign_predictor=TrainedPredictor.load(self.sign_predictor).fast() if self.sign_predictor else None,
-                sign_select_settings=dict(self.sign_select_settings) if self.sign_select_settings else None)
+                sign_select_settings=dict(self.sign_select_settings) if self.sign_select_settings else None,
+                nm_select_settings=dict(self.nm_select_settings) if self.nm_select_settings else None)
         return make_repairer(method, loaded["artefacts"])
 
     def __call__(self, items: tuple[tuple[str, int], ...]) -> list[dict[str, Any]]:
@@ -452,7 +456,7 @@ def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str
     """The Artefacts field ``kind`` of ``method`` (``job_for(candidate)`` evaluates it): the
     candidate with the highest success on validation seeds (never the evaluation seeds), the
     first winning ties: mortar+'s ε and iteration count, mortar-cf+'s repair or not,
-    mortar-select's and mortar-select-sign's repairer. ``model``
+    mortar-select's, mortar-select-sign's and mortar-select-nm's repairer. ``model``
     names the fitted file the candidates repair with, for the cache key."""
     seeds = validation_seeds(config.seed, profile.validation)
 

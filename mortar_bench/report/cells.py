@@ -13,7 +13,8 @@ from mortar_bench.harness.stats import mcnemar, wilson
 LABELS = {"none": "Ori", "safeexp": "SafeExp", "mortar": "MORTAR", "nm3": "NM(3)", "nm100": "NM(100)",
           "co3": "CO(3)", "co100": "CO(100)", "mortar+": "MORTAR+", "mortar-carry": "MORTAR-carry",
           "mortar-cf": "MORTAR-CF", "mortar-cf+": "MORTAR-CF+", "mortar-select": "MORTAR-select",
-          "mortar-sign": "MORTAR-sign", "mortar-select-sign": "MORTAR-select-sign", "sham": "sham"}
+          "mortar-sign": "MORTAR-sign", "mortar-select-sign": "MORTAR-select-sign",
+          "mortar-select-nm": "MORTAR-select-NM", "sham": "sham"}
 POLICY_LABELS = {"zoo:ppo": "PPO", "zoo:trpo": "TRPO", "scripted": "scripted"}
 #: the parts of a control step a cell times (``<part>_time`` in a method result)
 TIMED = ("policy", "step", "repair")

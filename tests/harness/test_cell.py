@@ -500,22 +500,27 @@ def test_mortar_sign_repairs_with_its_own_fit_of_the_same_noisy_dataset(cells, c
     assert len(result.methods["mortar-sign"]["robustness"]) == TINY.episodes
 
 
-def test_mortar_select_sign_validates_both_monitors_and_runs_its_choice(cells, cache_dir, monkeypatch):
-    from mortar_bench.harness.cell import SIGN_SELECT_CANDIDATES, VALIDATION_SEED_OFFSET
+@pytest.mark.parametrize("method, kind, candidates, second", [
+    ("mortar-select-sign", "sign_select_settings", "SIGN_SELECT_CANDIDATES", "mortar-sign"),
+    ("mortar-select-nm", "nm_select_settings", "NM_SELECT_CANDIDATES", "nm100")])
+def test_a_selecting_variant_validates_its_candidates_and_runs_its_choice(cells, cache_dir, monkeypatch, method, kind,
+                                                                          candidates, second):
+    from mortar_bench.harness import cell as cell_module
+    from mortar_bench.harness.cell import VALIDATION_SEED_OFFSET
 
     (_, _, stored), = cells[0][:1]
     items = _evaluated(monkeypatch)
     config = CellConfig("mujoco", "point_reach", "scripted", "standard",
-                        methods=("none", "safeexp", "mortar", "mortar-sign", "mortar-select-sign"), profile="smoke")
+                        methods=("none", "safeexp", "mortar", second, method), profile="smoke")
     result = run_cell(config, Cache(cache_dir), earlier=stored)
     assert result.status == "done" and "branch_predictor" not in result.pipeline  # no branches to collect
-    select = result.pipeline["sign_select_settings"]
-    assert [t["method"] for t in select["validation"]] == ["none", "mortar", "mortar-sign"] == \
-        [c["method"] for c in SIGN_SELECT_CANDIDATES]
-    validation = [s for m, s in items if m == "mortar-select-sign"]
+    select = result.pipeline[kind]
+    assert [t["method"] for t in select["validation"]] == ["none", "mortar", second] == \
+        [c["method"] for c in getattr(cell_module, candidates)]
+    validation = [s for m, s in items if m == method]
     assert sum(s >= VALIDATION_SEED_OFFSET for s in validation) == 3 * TINY.validation
     assert len(validation) == 3 * TINY.validation + TINY.episodes
     best = max(t["success_rate"] for t in select["validation"])
     twin = next(t["method"] for t in select["validation"] if t["success_rate"] == best)
     assert select["chosen"]["method"] == twin
-    assert result.methods["mortar-select-sign"]["robustness"] == result.methods[twin]["robustness"]
+    assert result.methods[method]["robustness"] == result.methods[twin]["robustness"]

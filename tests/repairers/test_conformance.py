@@ -19,7 +19,7 @@ TASK = TASKS["point_reach"]  # the safety layer needs a task; the synthetic pred
 OBS_DIM = TASK.obs_dim
 NAMES = list(repairer_entries())
 MONITORED = {"mortar", "mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign",
-             "mortar-select-sign", "nm3", "nm100", "co3", "co100"}
+             "mortar-select-sign", "mortar-select-nm", "nm3", "nm100", "co3", "co100"}
 OPTIMISERS = {"nm3", "nm100", "co3", "co100"}
 INFO_KEYS = {"repaired", "psi_before", "psi_after", "model_evals", "seconds"}
 
@@ -46,7 +46,7 @@ def artefacts():
     return Artefacts(predictor=predictor, safety_layer=random_safety_layer(), sign_predictor=sign_predictor,
                      bim_settings={"epsilon": 0.3, "iterations": 10}, branch_predictor=branch_predictor,
                      cf_settings={"epsilon": 0.1, "iterations": 3}, select_settings={"method": "mortar-cf"},
-                     sign_select_settings={"method": "mortar-sign"})
+                     sign_select_settings={"method": "mortar-sign"}, nm_select_settings={"method": "nm100"})
 
 
 def bounds(name, artefacts):
@@ -186,17 +186,24 @@ def test_mortar_select_is_the_repairer_its_validation_chose(artefacts):
         make_repairer("mortar-select", dataclasses.replace(artefacts, select_settings=None))
 
 
-def test_mortar_select_sign_chooses_between_the_two_monitors_of_the_noisy_data(artefacts):
-    for chosen, predictor in (("mortar", artefacts.predictor), ("mortar-sign", artefacts.sign_predictor)):
-        picked = make_repairer("mortar-select-sign", dataclasses.replace(artefacts,
-                                                                         sign_select_settings={"method": chosen}))
-        assert type(picked) is MortarRepairer and picked.predictor is predictor
-    assert isinstance(make_repairer("mortar-select-sign", dataclasses.replace(
-        artefacts, sign_select_settings={"method": "none"})), NoRepair)
-    with pytest.raises(ValueError, match="mortar-select-sign chooses among none, mortar, mortar-sign, not 'mortar-cf'"):
-        make_repairer("mortar-select-sign", dataclasses.replace(artefacts, sign_select_settings={"method": "mortar-cf"}))
-    with pytest.raises(ValueError, match="'mortar-select-sign' needs a fitted sign select settings"):
-        make_repairer("mortar-select-sign", dataclasses.replace(artefacts, sign_select_settings=None))
+@pytest.mark.parametrize("method, field, second, stranger", [
+    ("mortar-select-sign", "sign_select_settings", "mortar-sign", "mortar-cf"),
+    ("mortar-select-nm", "nm_select_settings", "nm100", "co100")])
+def test_a_selecting_variant_builds_the_candidate_its_validation_chose(artefacts, method, field, second, stranger):
+    """mortar-select-sign chooses between the two monitors of the noisy data, mortar-select-nm
+    between MORTAR's short BIM and Nelder-Mead's long search on the same M."""
+    for chosen in ("mortar", second):
+        picked = make_repairer(method, dataclasses.replace(artefacts, **{field: {"method": chosen}}))
+        twin = make_repairer(chosen, artefacts)
+        assert type(picked) is type(twin) and picked.predictor is twin.predictor
+        rng = np.random.default_rng(0)
+        for obs, action in zip(rng.normal(size=(5, OBS_DIM)), rng.uniform(-1, 1, (5, TASK.action_dim))):
+            assert np.array_equal(picked.repair(obs, action)[0], twin.repair(obs, action)[0])
+    assert isinstance(make_repairer(method, dataclasses.replace(artefacts, **{field: {"method": "none"}})), NoRepair)
+    with pytest.raises(ValueError, match=f"{method} chooses among none, mortar, {second}, not '{stranger}'"):
+        make_repairer(method, dataclasses.replace(artefacts, **{field: {"method": stranger}}))
+    with pytest.raises(ValueError, match=f"'{method}' needs a fitted {field.replace('_', ' ')}"):
+        make_repairer(method, dataclasses.replace(artefacts, **{field: None}))
 
 
 def test_unknown_names_list_the_choices(artefacts):
