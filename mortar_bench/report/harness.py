@@ -298,15 +298,19 @@ def _weak_summary(weak: list[dict], outcomes: list[dict[str, int]], methods: lis
         have = [(c, o[m]) for c, o in zip(weak, outcomes) if m in o]
         if not have:
             continue
+        mean = lambda method: np.mean([c["methods"][method]["success_rate"] for c, _ in have])  # noqa: E731
+        # a variant that runs on some cells only is read beside the paper's MORTAR on the same ones
+        beside = (f" and {LABELS['mortar']}'s {mean('mortar'):.3f}"
+                  if m != "mortar" and all("mortar" in c["methods"] for c, _ in have) else "")
         lines.append(f"- {LABELS.get(m, m)}: on {len(have)} of these cells, a significant gain on "
                      f"{sum(o == 1 for _, o in have)}, a significant loss on {sum(o == -1 for _, o in have)}; mean "
-                     f"success {np.mean([c['methods'][m]['success_rate'] for c, _ in have]):.3f} against Ori's "
-                     f"{np.mean([c['methods']['none']['success_rate'] for c, _ in have]):.3f} on the same cells.")
+                     f"success {mean(m):.3f} against Ori's {mean('none'):.3f}{beside} on the same cells.")
     both = [c for c in weak if all(m in c["methods"] for m in methods)]
     if both:
         means = ", ".join(f"{LABELS.get(m, m)} {np.mean([c['methods'][m]['success_rate'] for c in both]):.3f}"
                           for m in methods)
-        lines.append(f"- Mean success over the {len(both)} cells that carry every column: {means}.")
+        carry = "the cell that carries" if len(both) == 1 else f"the {len(both)} cells that carry"
+        lines.append(f"- Mean success over {carry} every column: {means}.")
     if weak and bound:
         lines.append(f"- The best repairer per cell, picked after seeing the cell's evaluation (not a method: a bound on "
                      f"what any choice among these columns can reach): a significant gain on "

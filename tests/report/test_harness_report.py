@@ -212,13 +212,16 @@ def test_the_weak_cells_table_tests_each_variant_on_its_own_cell(tmp_path):
                     "| mujoco | point_reach | PPO | strict | none | 1 | 0.70 | 0.40 (−) | – | 0.80 | – |",
                     "| mujoco | point_reach | PPO | strict | none | 2 | 0.50 | 0.90 (+) | – | 0.50 | – |"]
     assert "MORTAR+: on" not in section
+    # a variant is read beside Ori and the paper's MORTAR on the cells it ran on
     assert ("- MORTAR-CF: on 3 of these cells, a significant gain on 1, a significant loss on 0; mean success 0.767 "
+            "against Ori's 0.633 and MORTAR's 0.700 on the same cells.") in section
+    assert ("- MORTAR: on 3 of these cells, a significant gain on 1, a significant loss on 1; mean success 0.700 "
             "against Ori's 0.633 on the same cells.") in section
-    assert "- MORTAR: on 3 of these cells, a significant gain on 1, a significant loss on 1; mean success 0.700" in section
     # the bound counts a cell once whichever column gains on it (MORTAR-CF on s0, MORTAR on s2), never s1
     assert "can reach): a significant gain on 2 of 3 cells." in section
-    assert "- MORTAR-select: on 1 of these cells, a significant gain on 1, a significant loss on 0; mean success 1.000" in section
-    assert "carry every column" not in section  # no listed cell carries MORTAR+
+    assert ("- MORTAR-select: on 1 of these cells, a significant gain on 1, a significant loss on 0; mean success 1.000 "
+            "against Ori's 0.700 and MORTAR's 0.800 on the same cells.") in section
+    assert "carry every column" not in section and "carries every column" not in section  # none carries MORTAR+
 
 
 def test_the_variants_plot_sets_each_variant_beside_ori_on_the_seeds_that_carry_it():
@@ -319,6 +322,7 @@ def test_the_weak_cells_summary_comes_per_fault_then_over_all(tmp_path):
     assert "- MORTAR-select: on 2 of these cells, a significant gain on 1, a significant loss on 0" in overall
     assert "- MORTAR-select-sign: on 1 of these cells, a significant gain on 1, a significant loss on 0" in noisy
     assert "- MORTAR-select-sign: on 1 of these cells, a significant gain on 0, a significant loss on 0" in none
+    assert "- Mean success over the cell that carries every column: Ori 0.700, MORTAR 0.700, MORTAR-select 1.000" in none
     # the bound: MORTAR-select gains on the fault-free cell, MORTAR-select-sign on the noisy one
     assert "a significant gain on 2 of 2 cells." in overall and "a significant gain on 1 of 1 cells." in noisy
 
