@@ -110,7 +110,7 @@ SIGN_SELECTABLE = ("none", "mortar", "mortar-sign")
 #: what mortar-select-nm chooses among: MORTAR's few short steps, or its repair problem solved to
 #: the end by Nelder-Mead (NM(100)), which under action-noise takes the noise back out of the
 #: action where 3 × 0.1 cannot and without a fault follows M's error off course; Nelder-Mead
-#: rather than COBYLA because its repair costs a tenth as much per step
+#: rather than COBYLA because its 100-iteration repair costs about a twentieth as much (make bench)
 NM_SELECTABLE = ("none", "mortar", "nm100")
 
 

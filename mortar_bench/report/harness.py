@@ -298,7 +298,9 @@ def _weak_summary(weak: list[dict], outcomes: list[dict[str, int]], methods: lis
         have = [(c, o[m]) for c, o in zip(weak, outcomes) if m in o]
         if not have:
             continue
-        mean = lambda method: np.mean([c["methods"][method]["success_rate"] for c, _ in have])  # noqa: E731
+        def mean(method: str, have: list[tuple[dict, int]] = have) -> float:
+            return float(np.mean([c["methods"][method]["success_rate"] for c, _ in have]))
+
         # a variant that runs on some cells only is read beside the paper's MORTAR on the same ones
         beside = (f" and {LABELS['mortar']}'s {mean('mortar'):.3f}"
                   if m != "mortar" and all("mortar" in c["methods"] for c, _ in have) else "")
