@@ -220,13 +220,11 @@ class _Evaluation:
     fault: Fault
     predictor: str | None
     safety_layer: str | None
-    bim_settings: tuple[tuple[str, Any], ...] | None = None
     branch_predictor: str | None = None
-    cf_settings: tuple[tuple[str, Any], ...] | None = None
-    select_settings: tuple[tuple[str, Any], ...] | None = None
     sign_predictor: str | None = None
-    sign_select_settings: tuple[tuple[str, Any], ...] | None = None
-    nm_select_settings: tuple[tuple[str, Any], ...] | None = None
+    #: the settings chosen on validation seeds, per kind of :data:`TUNED` (an Artefacts field):
+    #: ((kind, ((key, value), ...)), ...), hashable and picklable
+    tuned: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
 
     def _repairer(self, method: str, loaded: dict[str, Any]):
         from mortar_bench.baselines.safeexp import SafetyLayer
@@ -237,13 +235,9 @@ class _Evaluation:
             loaded["artefacts"] = Artefacts(
                 predictor=TrainedPredictor.load(self.predictor).fast() if self.predictor else None,
                 safety_layer=SafetyLayer.load(self.safety_layer) if self.safety_layer else None,
-                bim_settings=dict(self.bim_settings) if self.bim_settings else None,
                 branch_predictor=TrainedPredictor.load(self.branch_predictor).fast() if self.branch_predictor else None,
-                cf_settings=dict(self.cf_settings) if self.cf_settings else None,
-                select_settings=dict(self.select_settings) if self.select_settings else None,
                 sign_predictor=TrainedPredictor.load(self.sign_predictor).fast() if self.sign_predictor else None,
-                sign_select_settings=dict(self.sign_select_settings) if self.sign_select_settings else None,
-                nm_select_settings=dict(self.nm_select_settings) if self.nm_select_settings else None)
+                **{kind: dict(chosen) for kind, chosen in self.tuned})
         return make_repairer(method, loaded["artefacts"])
 
     def __call__(self, items: tuple[tuple[str, int], ...]) -> list[dict[str, Any]]:
@@ -625,10 +619,10 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
             settings[kind] = tuned_settings(
                 config, profile, fault, kind, method, candidates,
                 lambda c, kind=kind, own=own: _Evaluation(config.backend, config.task, config.policy, fault,
-                                                          **own, **{kind: tuple(sorted(c.items()))}),
+                                                          **own, tuned=((kind, tuple(sorted(c.items()))),)),
                 used, cache, jobs, progress)
     job = _Evaluation(config.backend, config.task, config.policy, fault, **paths,
-                      **{kind: tuple(sorted(t["chosen"].items())) for kind, t in settings.items()})
+                      tuned=tuple((kind, tuple(sorted(t["chosen"].items()))) for kind, t in settings.items()))
     original = original_episodes(config, profile, fault, cache, jobs, progress)
     if predictor is not None:
         pipeline["predictor"] = _model_summary(predictor, predictor_path)
