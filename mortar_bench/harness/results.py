@@ -91,7 +91,7 @@ def read_cells(folder: str | Path) -> list[dict[str, Any]]:
 
 CSV_FIELDS = ("cell_id", "backend", "task", "policy", "spec", "seed", "fault", "profile", "status", "method",
               "episodes", "success_rate", "ci_low", "ci_high", "gained", "lost", "p_value", "repair_rate",
-              "policy_median_us", "repair_median_us", "repair_mean_us", "repair_p99_us")
+              "policy_median_us", "repair_median_us", "repair_mean_us", "repair_p99_us", "mean_action_shift")
 
 
 def csv_rows(cells: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -107,7 +107,9 @@ def csv_rows(cells: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
                          "gained": vs.get("gained", ""), "lost": vs.get("lost", ""), "p_value": vs.get("p_value", ""),
                          "repair_rate": m["repair_rate"], "policy_median_us": m["policy_time"]["median_us"],
                          "repair_median_us": m["repair_time"]["median_us"], "repair_mean_us": m["repair_time"]["mean_us"],
-                         "repair_p99_us": m["repair_time"]["p99_us"]})
+                         "repair_p99_us": m["repair_time"]["p99_us"],
+                         # largest per-dimension move of a repaired action; blank for cells made before it was kept
+                         "mean_action_shift": m.get("mean_action_shift", "")})
         if not cell["methods"]:
             rows.append(base)
     return rows

@@ -445,6 +445,15 @@ def test_the_repair_diagnostics_give_the_action_shift_in_units_of_the_datasets_n
     assert rows[1].endswith("| 10.0% (0.25, +0.0123, 1.5σ) |")
 
 
+def test_cells_csv_carries_each_methods_action_shift_and_leaves_it_blank_where_the_cell_predates_it():
+    from mortar_bench.harness.results import csv_rows
+
+    old, new = (cell("mujoco", "peg_in_hole", "standard", s, {"none": 10, "mortar": 12}) for s in (0, 1))
+    new["methods"]["mortar"]["mean_action_shift"] = 0.3
+    shifts = {(r["seed"], r["method"]): r["mean_action_shift"] for r in csv_rows([old, new])}
+    assert shifts == {(0, "none"): "", (0, "mortar"): "", (1, "none"): "", (1, "mortar"): 0.3}
+
+
 def test_the_per_step_table_says_how_many_of_its_cells_were_timed_without_one_thread():
     """Seed 0 timed on one thread, seed 1 on two, seed 2 before the record: the footnote counts
     the last two; with every cell on one thread it says nothing."""
