@@ -395,6 +395,9 @@ class CellResult:
     extends: dict[str, Any] | None = None
     #: the methods this run evaluated besides ``none`` (an extension's additions, and any it re-ran)
     evaluated: tuple[str, ...] = ()
+    #: each stored result this one replaced because its pipeline no longer replayed: why, and
+    #: what it had said, so that a committed number that changes says so in its own file
+    remade: tuple[dict[str, Any], ...] = ()
 
     def to_json(self) -> dict[str, Any]:
         from mortar_bench.mortar.collect import code_version
@@ -411,7 +414,8 @@ class CellResult:
                 "fault": _fault_json(self.fault or Fault.parse(self.config.fault)),
                 "status": self.status, "reason": self.reason, **made,
                 "seconds": self.seconds + (self.extends["seconds"] if self.extends else 0.0),
-                "pipeline": self.pipeline, "methods": self.methods, "extensions": extensions}
+                "pipeline": self.pipeline, "methods": self.methods, "extensions": extensions,
+                **({"remade": list(self.remade)} if self.remade else {})}
 
 
 def machine() -> dict[str, Any]:
@@ -654,8 +658,18 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
         config = replace(config, methods=tuple(order))
     else:
         methods = {m: methods[m] for m in config.methods}
+    remade = tuple(earlier.get("remade", ())) if earlier and earlier.get("status") == "done" else ()
+    if why is not None:
+        remade = (*remade, _replaced(earlier, why))
     return CellResult(config, "done", None, methods, pipeline, time.perf_counter() - start, fault,
-                      earlier if kept else None, tuple(others))
+                      earlier if kept else None, tuple(others), remade)
+
+
+def _replaced(earlier: dict[str, Any], why: str) -> dict[str, Any]:
+    """What a cell measured anew had said before: enough to see which of its numbers moved."""
+    return {"because": why, "code_digest": earlier.get("code_digest"), "machine": earlier.get("machine"),
+            "extensions": [e["code_digest"] for e in earlier.get("extensions", [])],
+            "success_rate": {m: r["success_rate"] for m, r in earlier["methods"].items()}}
 
 
 def _model_summary(trained, path: Path) -> dict[str, Any]:

@@ -1,7 +1,7 @@
 """``mortar-bench report``: ``REPORT.md``, ``cells.csv`` and PNG plots from cell files alone."""
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
@@ -457,8 +457,14 @@ def _provenance(cells: list[dict]) -> str:
     code = "; ".join(f"`{d}` ({len(v)} cell{'s' * (len(v) != 1)}: {', '.join(sorted(set(v)))})"
                      for d, v in sorted(digests.items()))
     dates = sorted(c.get("machine", {}).get("date", "?") for c in cells)
-    return (f"{len(cells)} cell files ({sum(c['status'] == 'done' for c in cells)} done); profiles: {', '.join(profiles)}; "
+    line = (f"{len(cells)} cell files ({sum(c['status'] == 'done' for c in cells)} done); profiles: {', '.join(profiles)}; "
             f"code: {', '.join(versions)}, code digests {code}; machines: {'; '.join(machines)}; made {dates[0]} to {dates[-1]}.")
+    reasons = Counter(r["because"] for c in cells for r in c.get("remade", []))
+    if reasons:  # a replaced result is provenance too: its file keeps what it had said
+        line += (f" Measured anew when methods were added, the stored pipeline not replaying: "
+                 f"{'; '.join(f'{n} × {why}' for why, n in sorted(reasons.items()))} "
+                 "(each file's `remade` holds the success rates it replaced).")
+    return line
 
 
 def write_report(folder: Path, out: Path) -> list[Path]:

@@ -221,6 +221,7 @@ def test_a_finished_cell_asked_for_more_methods_runs_only_those(cells, cache_dir
     data = result.to_json()
     assert data["code_digest"] == stored["code_digest"] and data["machine"] == stored["machine"]
     assert [e["methods"] for e in data["extensions"]] == [["sham"]] and data["extensions"][0]["code_digest"]
+    assert "remade" not in data
     assert data["seconds"] > stored["seconds"]
 
 
@@ -234,7 +235,7 @@ def _not_replaying(stored: dict, change: str) -> dict:
 
 
 @pytest.mark.parametrize("change", ["original episodes", "predictor"])
-def test_an_earlier_result_whose_pipeline_does_not_replay_is_not_kept(cells, cache_dir, monkeypatch, change):
+def test_an_earlier_result_whose_pipeline_does_not_replay_is_not_kept(cells, cache_dir, tmp_path, monkeypatch, change):
     (_, _, stored), = cells[0][:1]
     items = _evaluated(monkeypatch)
     config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "safeexp", "mortar", "sham"),
@@ -242,7 +243,17 @@ def test_an_earlier_result_whose_pipeline_does_not_replay_is_not_kept(cells, cac
     result = run_cell(config, Cache(cache_dir), earlier=_not_replaying(stored, change))
     assert {m for m, _ in items} == {"safeexp", "mortar", "sham"}
     assert list(result.methods) == ["none", "safeexp", "mortar", "sham"]
-    assert result.to_json()["extensions"] == []
+    data = result.to_json()
+    assert data["extensions"] == []
+    # the file says what it replaced and why, and keeps that through a later extension
+    why = "original policy's episodes do not come out" if change == "original episodes" else "predictor comes out otherwise"
+    (remade,) = data["remade"]
+    assert why in remade["because"] and remade["code_digest"] == stored["code_digest"]
+    assert remade["success_rate"] == {m: r["success_rate"] for m, r in stored["methods"].items()}
+    extended = run_cell(replace(config, methods=("none", "safeexp", "mortar", "sham", "nm3")), Cache(cache_dir),
+                        earlier=read_cell(write_cell(tmp_path, result)))
+    assert list(extended.to_json()["extensions"][0]["methods"]) == ["nm3"]
+    assert extended.to_json()["remade"] == data["remade"]
 
 
 @pytest.mark.parametrize("change", ["original episodes", "predictor"])

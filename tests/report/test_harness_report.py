@@ -48,6 +48,8 @@ def folder(tmp_path):
              cell("mujoco", "peg_in_hole", "standard", 1, {"none": 16, "safeexp": 12, "mortar": 18, "mortar-carry": 4}),
              {**cell("pybullet", "peg_in_hole", "standard", 0, {"none": 10, "safeexp": 10, "mortar": 11, "sham": 9, "nm3": 10}),
               "code_digest": "abcdefabcdef0000",
+              "remade": [{"because": "the safety layer comes out otherwise than stored", "code_digest": "0123",
+                          "success_rate": {"none": 0.5, "safeexp": 0.4}}],
               "extensions": [{"methods": ["sham"], "code_digest": "feedfacecafe0000", "seconds": 1.0}]},
              cell("mujoco", "peg_in_hole", "standard", 0, {"none": 5, "safeexp": 6, "mortar": 9}, fault="delay")]
     for c in specs:
@@ -98,6 +100,7 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     assert "`abcdefabcdef` (1 cell: pybullet peg_in_hole)" in report
     assert "`feedfacecafe` (1 cell: pybullet peg_in_hole (sham))" in report
     assert "noise search: boom" in report and "CPU X, 2 cores" in report
+    assert "stored pipeline not replaying: 1 × the safety layer comes out otherwise than stored (each file's" in report
     with open(folder / "out" / "cells.csv") as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 4 * 3 + 4 + 1
