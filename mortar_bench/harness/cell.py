@@ -531,52 +531,68 @@ def prepare(config: CellConfig, cache: Cache, stage: str, jobs: int = 1, progres
 
 
 def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipeline: dict[str, Any],
-                     requested: tuple[str, ...] = ()) -> tuple[dict[str, Any], str | None]:
+                     requested: tuple[str, ...] = ()) -> tuple[dict[str, Any], dict[str, str]]:
     """The method results of ``earlier`` (a stored result of the same cell) that a new run
-    would reproduce, and why none are, if so: only if its original episodes replay bit for
-    bit and every model both runs have is the same one (equal test metrics and repair bounds);
-    otherwise none, and the cell is evaluated anew. Adding a method to a finished cell thus
-    costs that method's episodes alone, and a changed pipeline can never be mixed into an old
-    result. Settings tuned on validation seeds that now come out otherwise (a new candidate
-    set, say) make the methods that use them stale: those of ``requested`` are left out, to be
-    run again; if a stale one is not requested, nothing is kept."""
+    would reproduce, and each stored method that it would not, with why. Nothing is kept
+    unless the original episodes replay bit for bit. A model that comes out otherwise (other
+    test metrics or repair bounds) makes the methods that use it stale, and so do settings
+    tuned on validation seeds that are now chosen otherwise (a new candidate set, say); the
+    rest replay and are kept. Adding a method to a finished cell thus costs that method's
+    episodes and the stale ones', and a changed model is never mixed into a result it did
+    not make: stale methods must be among ``requested`` (:func:`_keep_or_refuse`)."""
     if not earlier or earlier.get("status") != "done":
-        return {}, None
+        return {}, {}
+    stored = [m for m in earlier["methods"] if m != "none"]
     old = earlier["methods"]["none"]["robustness_all_specs"]
     if {s: [r["robustness"][s] for r in original] for s in old} != old:
-        return {}, "the original policy's episodes do not come out as stored"
+        return {}, dict.fromkeys(["none", *stored], "the original policy's episodes do not come out as stored")
     fields = {"predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
               "branch_predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
               "sign_predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
               "safety_layer": ("test_r2_next_constraint", "test_r2_constraint_change")}
+    entries = repairer_entries()
+
+    def users(artefact: str) -> list[str]:  # a method no longer registered is assumed to use everything
+        return [m for m in stored if m not in entries or artefact in entries[m].needs]
+
+    stale: dict[str, str] = {}
     for model, keys in fields.items():
         if model in pipeline and model in earlier["pipeline"]:
             if any(pipeline[model][k] != earlier["pipeline"][model][k] for k in keys):
-                return {}, f"the {model.replace('_', ' ')} comes out otherwise than stored"
-    stale: set[str] = set()
-    entries = repairer_entries()
+                for m in users(model):
+                    stale.setdefault(m, f"the {model.replace('_', ' ')} comes out otherwise than stored")
     for kind in TUNED:
         new, old = pipeline.get(kind), earlier["pipeline"].get(kind)
         if new and old and new["chosen"] != old["chosen"]:
-            stale |= {m for m in earlier["methods"] if m in entries and kind in entries[m].needs}
-    if not stale <= set(requested):
-        return {}, f"the tuned settings of {', '.join(sorted(stale))} come out otherwise than stored"
-    return {m: r for m, r in earlier["methods"].items() if m != "none" and m not in stale}, None
+            for m in users(kind):
+                stale.setdefault(m, f"the tuned settings of {m} come out otherwise than stored")
+    return {m: earlier["methods"][m] for m in stored if m not in stale}, stale
 
 
-def _keep_or_refuse(earlier: dict[str, Any] | None, kept: dict[str, Any], why: str | None,
-                    requested: tuple[str, ...]) -> None:
-    """A cell that cannot be extended is measured anew with the requested methods alone, which
-    would drop the stored ones not requested (a cell extended on another machine, where the
-    episodes replay otherwise, say): refused instead, so the file keeps them and notes why."""
-    if not earlier or earlier.get("status") != "done":
-        return
-    lost = [m for m in earlier["methods"] if m != "none" and m not in kept and m not in requested]
+def _keep_or_refuse(earlier: dict[str, Any] | None, stale: dict[str, str], requested: tuple[str, ...]) -> None:
+    """A stale method not requested could be neither kept (it no longer replays) nor run
+    again, and measuring the cell without it would drop a stored result (a cell extended on
+    another machine, where the episodes replay otherwise, say): refused instead, so the file
+    keeps it and notes why."""
+    lost = [m for m in stale if m not in requested]
     if lost:
+        why = "; ".join(dict.fromkeys(stale[m] for m in lost))
         raise CellError(f"cannot extend the stored cell: {why}, and measuring it anew would drop "
-                        f"{', '.join(lost)}; ask for all of its methods "
-                        f"(--methods {','.join(dict.fromkeys([*earlier['methods'], *requested]))}) "
-                        "to measure it anew here, or --fresh to replace it")
+                        f"{', '.join(lost)}; ask for them too "
+                        f"(--methods {','.join(dict.fromkeys([*requested, *lost]))}) "
+                        "to measure them anew here, or --fresh to replace the cell")
+
+
+def _replaced(earlier: dict[str, Any], stale: dict[str, str]) -> list[dict[str, Any]]:
+    """What the stored methods measured anew had said, grouped by why: enough to see which
+    of a cell's numbers moved, in the cell's own file."""
+    if not stale:
+        return []
+    made = {"code_digest": earlier.get("code_digest"), "machine": earlier.get("machine"),
+            "extensions": [e["code_digest"] for e in earlier.get("extensions", [])]}
+    return [{"because": why, **made,
+             "success_rate": {m: earlier["methods"][m]["success_rate"] for m in stale if stale[m] == why}}
+            for why in dict.fromkeys(stale.values())]
 
 
 def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress: bool, start: float,
@@ -642,8 +658,8 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     if layer is not None:
         pipeline["safety_layer"] = {"file": layer_path.name, **{k: layer.meta[k] for k in (
             "constraints", "test_r2_next_constraint", "test_r2_constraint_change")}}
-    kept, why = reusable_methods(earlier, original, pipeline, config.methods)
-    _keep_or_refuse(earlier, kept, why, config.methods)
+    kept, stale = reusable_methods(earlier, original, pipeline, config.methods)
+    _keep_or_refuse(earlier, stale, config.methods)
     others = [m for m in config.methods if m != "none" and m not in kept]
     desc = _desc(config)
     rows = _evaluate(job, [(m, s) for m in others for s in seeds], jobs, progress, f"{desc} {'/'.join(others)}")
@@ -659,17 +675,8 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     else:
         methods = {m: methods[m] for m in config.methods}
     remade = tuple(earlier.get("remade", ())) if earlier and earlier.get("status") == "done" else ()
-    if why is not None:
-        remade = (*remade, _replaced(earlier, why))
     return CellResult(config, "done", None, methods, pipeline, time.perf_counter() - start, fault,
-                      earlier if kept else None, tuple(others), remade)
-
-
-def _replaced(earlier: dict[str, Any], why: str) -> dict[str, Any]:
-    """What a cell measured anew had said before: enough to see which of its numbers moved."""
-    return {"because": why, "code_digest": earlier.get("code_digest"), "machine": earlier.get("machine"),
-            "extensions": [e["code_digest"] for e in earlier.get("extensions", [])],
-            "success_rate": {m: r["success_rate"] for m, r in earlier["methods"].items()}}
+                      earlier if kept else None, tuple(others), (*remade, *_replaced(earlier, stale)))
 
 
 def _model_summary(trained, path: Path) -> dict[str, Any]:

@@ -461,7 +461,7 @@ def _provenance(cells: list[dict]) -> str:
             f"code: {', '.join(versions)}, code digests {code}; machines: {'; '.join(machines)}; made {dates[0]} to {dates[-1]}.")
     reasons = Counter(r["because"] for c in cells for r in c.get("remade", []))
     if reasons:  # a replaced result is provenance too: its file keeps what it had said
-        line += (f" Measured anew when methods were added, the stored pipeline not replaying: "
+        line += (f" Stored results measured anew when methods were added, their pipeline not replaying: "
                  f"{'; '.join(f'{n} × {why}' for why, n in sorted(reasons.items()))} "
                  "(each file's `remade` holds the success rates it replaced).")
     return line

@@ -229,50 +229,74 @@ def _not_replaying(stored: dict, change: str) -> dict:
     earlier = json.loads(json.dumps(stored))
     if change == "original episodes":
         earlier["methods"]["none"]["robustness_all_specs"]["standard"][0] += 1e-9
-    else:
+    elif change == "predictor":
         earlier["pipeline"]["predictor"]["psi_max"] += 1e-9
+    else:
+        earlier["pipeline"]["safety_layer"]["test_r2_constraint_change"] += 1e-9
     return earlier
 
 
-@pytest.mark.parametrize("change", ["original episodes", "predictor"])
-def test_an_earlier_result_whose_pipeline_does_not_replay_is_not_kept(cells, cache_dir, tmp_path, monkeypatch, change):
+WHY = {"original episodes": "original policy's episodes do not come out", "predictor": "predictor comes out otherwise",
+       "safety layer": "safety layer comes out otherwise"}
+
+
+@pytest.mark.parametrize("change, stale", [("original episodes", ("none", "safeexp", "mortar")),
+                                           ("predictor", ("mortar",)), ("safety layer", ("safeexp",))])
+def test_a_stored_method_whose_pipeline_does_not_replay_is_measured_anew_and_the_rest_kept(
+        cells, cache_dir, tmp_path, monkeypatch, change, stale):
+    """Only what uses the model that came out otherwise is stale (the original episodes:
+    everything); the file says what it replaced and why, and keeps that through a later
+    extension."""
     (_, _, stored), = cells[0][:1]
     items = _evaluated(monkeypatch)
     config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "safeexp", "mortar", "sham"),
                         profile="smoke")
     result = run_cell(config, Cache(cache_dir), earlier=_not_replaying(stored, change))
-    assert {m for m, _ in items} == {"safeexp", "mortar", "sham"}
+    assert {m for m, _ in items} == {*stale, "sham"} - {"none"}
     assert list(result.methods) == ["none", "safeexp", "mortar", "sham"]
+    for m in {"safeexp", "mortar"} - set(stale):
+        assert result.methods[m] == stored["methods"][m]
     data = result.to_json()
-    assert data["extensions"] == []
-    # the file says what it replaced and why, and keeps that through a later extension
-    why = "original policy's episodes do not come out" if change == "original episodes" else "predictor comes out otherwise"
+    assert [e["methods"] for e in data["extensions"]] == ([] if "none" in stale else [sorted({*stale, "sham"})])
     (remade,) = data["remade"]
-    assert why in remade["because"] and remade["code_digest"] == stored["code_digest"]
-    assert remade["success_rate"] == {m: r["success_rate"] for m, r in stored["methods"].items()}
+    assert WHY[change] in remade["because"] and remade["code_digest"] == stored["code_digest"]
+    assert remade["success_rate"] == {m: stored["methods"][m]["success_rate"] for m in stale}
     extended = run_cell(replace(config, methods=("none", "safeexp", "mortar", "sham", "nm3")), Cache(cache_dir),
                         earlier=read_cell(write_cell(tmp_path, result)))
-    assert list(extended.to_json()["extensions"][0]["methods"]) == ["nm3"]
+    assert list(extended.to_json()["extensions"][-1]["methods"]) == ["nm3"]
     assert extended.to_json()["remade"] == data["remade"]
 
 
-@pytest.mark.parametrize("change", ["original episodes", "predictor"])
-def test_a_cell_that_does_not_replay_is_not_measured_anew_without_its_stored_methods(cells, cache_dir, tmp_path,
-                                                                                   monkeypatch, change):
-    """Measuring it anew with the requested methods alone would drop safeexp: the run fails
-    with the reason and the remedy, evaluates nothing, and the cell file keeps every method."""
+@pytest.mark.parametrize("change, requested, dropped", [("original episodes", ("none", "mortar", "sham"), "safeexp"),
+                                                     ("predictor", ("none", "safeexp", "sham"), "mortar")])
+def test_a_cell_that_does_not_replay_is_not_measured_anew_without_its_stale_methods(cells, cache_dir, tmp_path,
+                                                                                  monkeypatch, change, requested,
+                                                                                  dropped):
+    """Measuring it anew with the requested methods alone would drop a stale one: the run
+    fails with the reason and the remedy, evaluates nothing, and the file keeps every method."""
     (_, _, stored), = cells[0][:1]
     earlier = _not_replaying(stored, change)
     items = _evaluated(monkeypatch)
-    config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "mortar", "sham"),
-                        profile="smoke")
+    config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=requested, profile="smoke")
     result = run_cell(config, Cache(cache_dir), earlier=earlier)
     assert result.status == "failed" and items == []
-    why = "original policy's episodes do not come out" if change == "original episodes" else "predictor comes out otherwise"
-    assert why in result.reason and "would drop safeexp" in result.reason
-    assert "--methods none,safeexp,mortar,sham" in result.reason
+    assert WHY[change] in result.reason and f"would drop {dropped};" in result.reason
+    assert f"--methods {','.join(requested)},{dropped}" in result.reason
     kept = read_cell(write_cell(tmp_path, result, earlier))
     assert kept["methods"] == earlier["methods"] and kept["failed_extensions"][0]["methods"] == ["sham"]
+
+
+def test_a_model_the_requested_methods_do_not_use_is_not_refitted_and_its_users_are_kept(cells, cache_dir,
+                                                                                         monkeypatch):
+    """The stored SafeExp result stays with the stored safety layer it was measured with."""
+    (_, _, stored), = cells[0][:1]
+    items = _evaluated(monkeypatch)
+    config = CellConfig("mujoco", "point_reach", "scripted", "standard", methods=("none", "mortar", "sham"),
+                        profile="smoke")
+    result = run_cell(config, Cache(cache_dir), earlier=_not_replaying(stored, "safety layer"))
+    assert {m for m, _ in items} == {"sham"} and result.methods["safeexp"] == stored["methods"]["safeexp"]
+    assert result.pipeline["safety_layer"] == _not_replaying(stored, "safety layer")["pipeline"]["safety_layer"]
+    assert "remade" not in result.to_json()
 
 
 def test_mortar_cf_fits_on_branches_of_the_policys_own_episodes_and_extends_a_finished_cell(cells, cache_dir,

@@ -100,7 +100,7 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     assert "`abcdefabcdef` (1 cell: pybullet peg_in_hole)" in report
     assert "`feedfacecafe` (1 cell: pybullet peg_in_hole (sham))" in report
     assert "noise search: boom" in report and "CPU X, 2 cores" in report
-    assert "stored pipeline not replaying: 1 × the safety layer comes out otherwise than stored (each file's" in report
+    assert "their pipeline not replaying: 1 × the safety layer comes out otherwise than stored (each file's" in report
     with open(folder / "out" / "cells.csv") as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 4 * 3 + 4 + 1
