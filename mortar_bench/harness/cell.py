@@ -569,7 +569,7 @@ def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipel
     return {m: earlier["methods"][m] for m in stored if m not in stale}, stale
 
 
-def _keep_or_refuse(earlier: dict[str, Any] | None, stale: dict[str, str], requested: tuple[str, ...]) -> None:
+def _keep_or_refuse(stale: dict[str, str], requested: tuple[str, ...]) -> None:
     """A stale method not requested could be neither kept (it no longer replays) nor run
     again, and measuring the cell without it would drop a stored result (a cell extended on
     another machine, where the episodes replay otherwise, say): refused instead, so the file
@@ -659,7 +659,7 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
         pipeline["safety_layer"] = {"file": layer_path.name, **{k: layer.meta[k] for k in (
             "constraints", "test_r2_next_constraint", "test_r2_constraint_change")}}
     kept, stale = reusable_methods(earlier, original, pipeline, config.methods)
-    _keep_or_refuse(earlier, stale, config.methods)
+    _keep_or_refuse(stale, config.methods)
     others = [m for m in config.methods if m != "none" and m not in kept]
     desc = _desc(config)
     rows = _evaluate(job, [(m, s) for m in others for s in seeds], jobs, progress, f"{desc} {'/'.join(others)}")

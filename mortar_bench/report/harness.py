@@ -453,7 +453,8 @@ def _provenance(cells: list[dict]) -> str:
         where = f"{c['config']['backend']} {c['config']['task']}"
         digests.setdefault(c.get("code_digest", "?")[:12], []).append(where)
         for extension in c.get("extensions", []):
-            digests.setdefault(extension["code_digest"][:12], []).append(f"{where} ({', '.join(extension['methods'])})")
+            ran = ", ".join(extension["methods"]) or "no method run"  # a rerun that found everything replaying
+            digests.setdefault(extension["code_digest"][:12], []).append(f"{where} ({ran})")
     code = "; ".join(f"`{d}` ({len(v)} cell{'s' * (len(v) != 1)}: {', '.join(sorted(set(v)))})"
                      for d, v in sorted(digests.items()))
     dates = sorted(c.get("machine", {}).get("date", "?") for c in cells)

@@ -50,7 +50,8 @@ def folder(tmp_path):
               "code_digest": "abcdefabcdef0000",
               "remade": [{"because": "the safety layer comes out otherwise than stored", "code_digest": "0123",
                           "success_rate": {"none": 0.5, "safeexp": 0.4}}],
-              "extensions": [{"methods": ["sham"], "code_digest": "feedfacecafe0000", "seconds": 1.0}]},
+              "extensions": [{"methods": ["sham"], "code_digest": "feedfacecafe0000", "seconds": 1.0},
+                             {"methods": [], "code_digest": "beadbeadbead0000", "seconds": 1.0}]},
              cell("mujoco", "peg_in_hole", "standard", 0, {"none": 5, "safeexp": 6, "mortar": 9}, fault="delay")]
     for c in specs:
         (cells / f"{c['cell_id']}.json").write_text(json.dumps(c))
@@ -99,6 +100,7 @@ def test_report_pools_seeds_and_writes_every_section(folder, capsys):
     # a method added to a finished cell later is listed under the code that made it
     assert "`abcdefabcdef` (1 cell: pybullet peg_in_hole)" in report
     assert "`feedfacecafe` (1 cell: pybullet peg_in_hole (sham))" in report
+    assert "`beadbeadbead` (1 cell: pybullet peg_in_hole (no method run))" in report
     assert "noise search: boom" in report and "CPU X, 2 cores" in report
     assert "their pipeline not replaying: 1 × the safety layer comes out otherwise than stored (each file's" in report
     with open(folder / "out" / "cells.csv") as handle:
