@@ -546,9 +546,8 @@ def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipel
     old = earlier["methods"]["none"]["robustness_all_specs"]
     if {s: [r["robustness"][s] for r in original] for s in old} != old:
         return {}, dict.fromkeys(["none", *stored], "the original policy's episodes do not come out as stored")
-    fields = {"predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
-              "branch_predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
-              "sign_predictor": ("test_metrics", "psi_max", "a_min", "a_max"),
+    fitted = ("test_metrics", "psi_max", "a_min", "a_max")  # what tells two fits of a predictor apart
+    fields = {"predictor": fitted, "branch_predictor": fitted, "sign_predictor": fitted,
               "safety_layer": ("test_r2_next_constraint", "test_r2_constraint_change")}
     entries = repairer_entries()
 
