@@ -530,8 +530,8 @@ def prepare(config: CellConfig, cache: Cache, stage: str, jobs: int = 1, progres
         pass
 
 
-def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipeline: dict[str, Any],
-                     requested: tuple[str, ...] = ()) -> tuple[dict[str, Any], dict[str, str]]:
+def reusable_methods(earlier: dict[str, Any] | None, original: list[dict],
+                     pipeline: dict[str, Any]) -> tuple[dict[str, Any], dict[str, str]]:
     """The method results of ``earlier`` (a stored result of the same cell) that a new run
     would reproduce, and each stored method that it would not, with why. Nothing is kept
     unless the original episodes replay bit for bit. A model that comes out otherwise (other
@@ -539,7 +539,7 @@ def reusable_methods(earlier: dict[str, Any] | None, original: list[dict], pipel
     tuned on validation seeds that are now chosen otherwise (a new candidate set, say); the
     rest replay and are kept. Adding a method to a finished cell thus costs that method's
     episodes and the stale ones', and a changed model is never mixed into a result it did
-    not make: stale methods must be among ``requested`` (:func:`_keep_or_refuse`)."""
+    not make: stale methods must be among those requested (:func:`_keep_or_refuse`)."""
     if not earlier or earlier.get("status") != "done":
         return {}, {}
     stored = [m for m in earlier["methods"] if m != "none"]
@@ -657,7 +657,7 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     if layer is not None:
         pipeline["safety_layer"] = {"file": layer_path.name, **{k: layer.meta[k] for k in (
             "constraints", "test_r2_next_constraint", "test_r2_constraint_change")}}
-    kept, stale = reusable_methods(earlier, original, pipeline, config.methods)
+    kept, stale = reusable_methods(earlier, original, pipeline)
     _keep_or_refuse(stale, config.methods)
     others = [m for m in config.methods if m != "none" and m not in kept]
     desc = _desc(config)
