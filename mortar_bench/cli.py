@@ -245,12 +245,15 @@ def _cmd_fit_safeexp(args: argparse.Namespace) -> int:
 def _cmd_repair_eval(args: argparse.Namespace) -> int:
     from mortar_bench.mortar.evaluate import evaluate_repair
 
-    report = evaluate_repair(args.predictor, args.episodes, args.alpha, args.noise, args.jobs, args.seed, args.repairer)
+    kind, model = ("safety_layer", args.safety_layer) if args.safety_layer else ("predictor", args.predictor)
+    repairer = args.repairer or ("safeexp" if kind == "safety_layer" else "mortar")
+    report = evaluate_repair(model, args.episodes, args.alpha, args.noise, args.jobs, args.seed, repairer, kind)
     if args.json:
         print(json.dumps(report))
     else:
+        alpha = f", α = {report['alpha']:g}" if kind == "predictor" else ""
         print(f"{report['task']} ({report['backend']}), {report['policy']} policy with noise σ = {report['sigma']:.3g}, "
-              f"{report['episodes']} episodes, {report['spec']} spec, α = {report['alpha']:g}")
+              f"{report['episodes']} episodes, {report['spec']} spec{alpha}")
         print(f"  success without repair {report['success_original']:.2f}, with {report['repairer']} {report['success_repaired']:.2f}")
         print(f"  repaired {report['repair_rate']:.1%} of steps, {report['repair_seconds_per_step'] * 1e6:.0f} µs per step")
     return 0
@@ -451,12 +454,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_fit_safeexp)
 
     p = sub.add_parser("repair-eval", help="success of the noisy policy without and with a repairer, on the same noise")
-    p.add_argument("--predictor", required=True, help="a checkpoint written by `mortar-bench fit`")
+    model = p.add_mutually_exclusive_group(required=True)
+    model.add_argument("--predictor", help="a checkpoint written by `mortar-bench fit`")
+    model.add_argument("--safety-layer", help="a layer written by `mortar-bench fit-safeexp`, for --repairer safeexp")
     p.add_argument("--episodes", type=_positive_int, default=100, help="episodes (default: 100)")
-    p.add_argument("--alpha", type=float, default=ALPHA, help=f"patch scale α (default: {ALPHA:g})")
-    p.add_argument("--repairer", default="mortar",
-                   help="a repairer that needs only the predictor: mortar, sham (the same monitor and step budget "
-                        "with random step signs), nm3, co100, ... (`mortar-bench list`; default: mortar)")
+    p.add_argument("--alpha", type=float, default=ALPHA, help=f"patch scale α of the predictor's repairers (default: {ALPHA:g})")
+    p.add_argument("--repairer", default=None,
+                   help="a repairer that needs only the given model: with --predictor mortar, sham (the same monitor "
+                        "and step budget with random step signs), nm3, co100, ... (`mortar-bench list`; default: "
+                        "mortar); with --safety-layer safeexp (the default)")
     p.add_argument("--noise", type=float, default=None, help="noise σ (default: the predictor's dataset σ)")
     p.add_argument("--seed", type=int, default=0, help="offset of the evaluation seeds (default: 0)")
     _add_jobs(p)

@@ -223,6 +223,7 @@ def make_repairer(name: str, artefacts: Artefacts) -> Repairer:
     return entries[name].load()(artefacts)
 
 
-def predictor_only_repairers() -> list[str]:
-    """The repairers that a fitted predictor alone can build (what ``repair-eval`` runs)."""
-    return [name for name, entry in repairer_entries().items() if set(entry.needs) <= {"predictor"} and entry.needs]
+def repairers_built_from(artefact: str) -> list[str]:
+    """The repairers that one fitted ``artefact`` alone can build (``"predictor"`` or
+    ``"safety_layer"``): what ``repair-eval`` can run from the one file it is given."""
+    return [name for name, entry in repairer_entries().items() if entry.needs and set(entry.needs) <= {artefact}]

@@ -23,6 +23,18 @@ def _predictor(folder: Path) -> Path:
     return fit(synthetic_dataset(trajectories=20, length=5), max_epochs=2).save(folder / "model.pt")
 
 
+def _safety_layer(folder: Path) -> Path:
+    """A layer of the shape `fit-safeexp` writes (untrained weights: reading it is what is tested)."""
+    from mortar_bench.baselines.safeexp import SafetyLayer
+    from mortar_bench.tasks import get_task
+
+    obs_dim, rng = get_task("point_reach").obs_dim, np.random.default_rng(0)
+    layers = [(rng.normal(size=(8, obs_dim)), np.zeros(8)), (rng.normal(size=(3, 8)), np.zeros(3))]
+    meta = {"task": "point_reach", "backend": "mujoco", "spec": "standard", "policy": "scripted", "sigma": 0.5,
+            "act_dim": 3, "constraints": 1, "action_low": [-1.0] * 3, "action_high": [1.0] * 3}
+    return SafetyLayer(layers, np.zeros(obs_dim), np.ones(obs_dim), meta).save(folder / "layer.pt")
+
+
 def _policy(folder: Path) -> Path:
     for name in ("mujoco_point_reach_ppo.zip", "mujoco_point_reach_ppo_normalizer.npz"):
         shutil.copy(zoo.ZOO / name, folder / name.replace("mujoco_point_reach_ppo", "mine"))
@@ -64,6 +76,7 @@ def _benchmark_json(folder: Path) -> Path:
 KINDS = {
     "dataset": (_dataset, lambda f, out: ["fit", "--dataset", str(f), "--out-dir", str(out)], None),
     "predictor": (_predictor, lambda f, out: ["repair-eval", "--predictor", str(f), "--jobs", "1"], None),
+    "safety layer": (_safety_layer, lambda f, out: ["repair-eval", "--safety-layer", str(f), "--jobs", "1"], None),
     "policy zip": (_policy, lambda f, out: ["rollout", "--task", "point_reach", "--trust-policy", str(f), "--algo",
                                             "ppo"], None),
     "normaliser": (_normalizer, lambda f, out: ["rollout", "--task", "point_reach", "--trust-policy",
@@ -76,7 +89,6 @@ KINDS = {
     "benchmark result": (_benchmark_json, lambda f, out: ["backends-report", "--episodes", "1", "--out", str(out),
                                                           "--benchmarks", str(f)], None),
 }
-BINARY = {"dataset", "predictor", "policy zip", "normaliser"}
 
 
 def _missing(path: Path) -> None:
@@ -130,7 +142,7 @@ def _pickles(path: Path) -> None:
 CORRUPTIONS = {"missing": _missing, "empty": _empty, "truncated": _truncated, "other kind": _other_kind,
                "old version": _old_version, "pickles": _pickles}
 CASES = [(k, c) for k in KINDS for c in CORRUPTIONS
-         if (c != "old version" or k in ("dataset", "predictor")) and (c != "pickles" or k in ("dataset", "predictor", "normaliser"))
+         if (c != "old version" or k in ("dataset", "predictor")) and (c != "pickles" or k in ("dataset", "predictor", "safety layer", "normaliser"))
          and (k, c) != ("manifest", "missing")]  # no manifest is an empty zoo, not an error
 
 
@@ -164,7 +176,7 @@ def test_a_bad_input_file_is_one_clear_line_and_exit_2(kind, corruption, tmp_pat
 def test_the_valid_file_is_accepted(kind, tmp_path, monkeypatch, capsys):
     """The cases above fail because of the corruption, not because of the set-up."""
     command = KINDS[kind][1]
-    if kind in ("hyper-parameters", "benchmark result", "predictor"):
+    if kind in ("hyper-parameters", "benchmark result", "predictor", "safety layer"):
         pytest.skip("reading it starts a long job (training, a rollout grid, repair episodes)")
     path, out = _set_up(kind, tmp_path, monkeypatch)
     args = command(path, out)

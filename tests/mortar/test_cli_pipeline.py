@@ -89,7 +89,43 @@ def test_fit_then_repair_eval(dataset, tmp_path):
     assert optimised["robustness_original"] == result["robustness_original"]
     assert optimised["robustness_repaired"] != result["robustness_repaired"]
     code, _, err = cli("repair-eval", "--predictor", report["predictor"], "--repairer", "safeexp")
-    assert code == 2 and "needs more than a predictor" in err and "mortar, " in err and "sham" in err
+    assert code == 2 and "'safeexp' from a predictor alone" in err and "mortar, " in err and "sham" in err
+
+
+def test_repair_eval_measures_a_safety_layer_on_the_predictors_episodes(dataset, tmp_path):
+    """A SafeExp layer from `fit-safeexp` runs through `repair-eval --safety-layer`: the same
+    noisy episodes "without repair" as a predictor's run, and with repair exactly the episodes
+    the layer's own projection makes."""
+    from mortar_bench.baselines.safeexp import SafetyLayer
+    from mortar_bench.mortar.collect import NoisyPolicy
+    from mortar_bench.mortar.repair import RepairedPolicy
+    from mortar_bench.rollout import run_episode
+
+    code, out, err = cli("fit-safeexp", "--dataset", str(dataset), "--out-dir", str(tmp_path), "--json")
+    assert code == 0, err
+    layer_path = json.loads(out)["specs"]["standard"]["safety_layer"]
+    code, out, err = cli("repair-eval", "--safety-layer", layer_path, "--episodes", "2", "--jobs", "1", "--json")
+    assert code == 0, err
+    result = json.loads(out)
+    assert result["repairer"] == "safeexp" and result["safety_layer"] == layer_path and result["sigma"] == 0.3
+    env = MortarEnv("peg_in_hole")
+    layer, scripted = SafetyLayer.load(layer_path), ScriptedController(env.task)
+    alone, repaired = [], []
+    for i in range(2):
+        seed = EVAL_SEED_OFFSET + i
+        for kept, repairer in ((alone, None), (repaired, layer)):
+            noisy = NoisyPolicy(scripted, 0.3, np.random.default_rng([EVAL_SEED_OFFSET, seed]),
+                                env.action_space.low, env.action_space.high, dt=env.task.dt)
+            policy = RepairedPolicy(noisy, repairer) if repairer else noisy
+            kept.append(run_episode(env, policy, seed).robustness["standard"])
+    assert result["robustness_original"] == pytest.approx(np.mean(alone), abs=1e-12)
+    assert result["robustness_repaired"] == pytest.approx(np.mean(repaired), abs=1e-12)
+    assert result["repair_rate"] > 0 and result["robustness_repaired"] != result["robustness_original"]
+
+    code, _, err = cli("repair-eval", "--safety-layer", layer_path, "--repairer", "mortar")
+    assert code == 2 and "'mortar' from a safety layer alone" in err and "choose one of: safeexp" in err
+    code, _, err = cli("repair-eval", "--safety-layer", layer_path, "--predictor", layer_path)
+    assert code == 2 and "not allowed with argument" in err
 
 
 def test_fit_refuses_one_class_data(tmp_path):
