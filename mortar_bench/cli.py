@@ -463,7 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a repairer that needs only the given model: with --predictor mortar, sham (the same monitor "
                         "and step budget with random step signs), nm3, co100, ... (`mortar-bench list`; default: "
                         "mortar); with --safety-layer safeexp (the default)")
-    p.add_argument("--noise", type=float, default=None, help="noise σ (default: the predictor's dataset σ)")
+    p.add_argument("--noise", type=float, default=None, help="noise σ (default: the σ of the dataset the model was fitted on)")
     p.add_argument("--seed", type=int, default=0, help="offset of the evaluation seeds (default: 0)")
     _add_jobs(p)
     _add_json(p)
