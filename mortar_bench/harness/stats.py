@@ -29,6 +29,25 @@ def mcnemar(baseline: Sequence[bool], treated: Sequence[bool]) -> dict[str, floa
     return {"gained": gained, "lost": lost, "p_value": float(p)}
 
 
+def seed_homogeneity(successes: Sequence[int], episodes: Sequence[int], resamples: int = 9999,
+                     seed: int = 0) -> float:
+    """p of "every pipeline seed has the same success rate": the χ² test of the seeds × outcome
+    table, its p drawn by Monte Carlo over tables with the same margins (scipy), so that rates
+    near 0 or 1, whose expected counts are small, keep the test's level. A small p says the
+    seeds differ more than their episodes explain, so a row's pooled interval understates the
+    uncertainty of a rerun. 1 where every episode of every seed has the same outcome."""
+    from scipy.stats import MonteCarloMethod, chi2_contingency
+
+    won, n = np.asarray(successes, int), np.asarray(episodes, int)
+    if won.shape != n.shape or won.size < 2:
+        raise ValueError(f"need the successes and episodes of two or more seeds, got {won.tolist()} of {n.tolist()}")
+    table = np.stack([won, n - won], axis=1)
+    if (table.sum(axis=0) == 0).any():
+        return 1.0
+    method = MonteCarloMethod(n_resamples=resamples, rng=np.random.default_rng(seed))
+    return float(chi2_contingency(table, correction=False, method=method).pvalue)
+
+
 def aggregate(scores: dict[str, np.ndarray], reps: int = 2000, seed: int = 0) -> dict[str, dict[str, float]]:
     """rliable's IQM with stratified-bootstrap 95 % intervals, per method, of a
     (runs × cells) score matrix each. rliable resamples with numpy's global generator,

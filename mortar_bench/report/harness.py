@@ -12,6 +12,7 @@ from mortar_bench.harness.stats import aggregate, mcnemar, probability_of_improv
 from mortar_bench.io import write_atomic
 from mortar_bench.report.cells import (LABELS, POLICY_LABELS, carried_rows, comparison_table, fault_label,
                                        fault_name, method_summary, method_times, pooled, timing_table)
+from mortar_bench.report.spread import spread_section
 from mortar_bench.report.rq1 import DIAGNOSTIC_HEADER, DIAGNOSTIC_NOTE, DiagnosticSummary, diagnostic_columns
 
 RQ2_METHODS = ("none", "safeexp", "mortar")
@@ -557,6 +558,8 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         if len(fault_variants) > 2:
             sections += [f"### MORTAR variants and the sham control under {fault}",
                          comparison_table(rows, fault_variants, paper=False, rows_with=VARIANTS)]
+    sections += ["## Spread over pipeline seeds",
+                 spread_section(groups, _methods_present([c for c in cells if c["status"] == "done"], tuple(LABELS)))]
     extensions = [(c, f) for c in cells for f in c.get("failed_extensions", [])]
     if failed or extensions:
         sections += ["## Failed cells", "\n".join(

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mortar_bench.harness.stats import aggregate, mcnemar, probability_of_improvement, wilson
+from mortar_bench.harness.stats import aggregate, mcnemar, probability_of_improvement, seed_homogeneity, wilson
 
 
 @pytest.mark.parametrize("k,n", [(0, 10), (7, 10), (82, 100), (100, 100)])
@@ -40,3 +40,27 @@ def test_rliable_aggregates_are_seeded_and_leave_the_global_generator_alone():
     a, b = rng.uniform(size=(20, 8)), rng.uniform(size=(20, 8)) * 0.5
     poi = probability_of_improvement(a, b, reps=200)
     assert 0.65 < poi["probability"] < 0.85 and poi["low"] < poi["probability"] < poi["high"]  # P = 0.75
+
+
+def test_seed_homogeneity_flags_seeds_that_disagree_beyond_their_episodes():
+    assert seed_homogeneity([3, 89, 50], [100, 100, 100]) < 1e-3
+    assert seed_homogeneity([50, 50, 50], [100, 100, 100]) == 1.0
+    assert seed_homogeneity([100, 100], [100, 100]) == 1.0  # every episode the same outcome: nothing to test
+    assert seed_homogeneity([0, 0, 0], [100, 100, 100]) == 1.0
+
+
+def test_seed_homogeneity_agrees_with_the_asymptotic_test_where_counts_are_large():
+    from scipy.stats import chi2_contingency
+
+    won, n = [500, 540, 470], [1000, 1000, 1000]
+    asymptotic = chi2_contingency([[w, k - w] for w, k in zip(won, n)], correction=False).pvalue
+    assert 0.001 < asymptotic < 0.2  # a p the Monte Carlo must resolve, neither 0 nor 1
+    assert seed_homogeneity(won, n) == pytest.approx(asymptotic, abs=0.01)  # Monte Carlo error ~0.002
+    assert seed_homogeneity(won, n) == seed_homogeneity(won, n)  # seeded
+
+
+def test_seed_homogeneity_needs_two_seeds():
+    with pytest.raises(ValueError, match="two or more seeds"):
+        seed_homogeneity([5], [10])
+    with pytest.raises(ValueError, match="two or more seeds"):
+        seed_homogeneity([5, 6], [10])
