@@ -7,10 +7,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from mortar_bench.harness.stats import seed_homogeneity
+from mortar_bench.harness.stats import CONFIDENCE, seed_homogeneity
 from mortar_bench.report.cells import LABELS, POLICY_LABELS
 
-LEVEL = 0.05
+LEVEL = round(1 - CONFIDENCE, 12)  # the level of every other test in the report
 SPREAD_NOTE = ("Each (row, method) with two or more pipeline seeds is tested for one success rate across its seeds "
                "(χ² of seeds × outcome, p by Monte Carlo over tables with the same margins, 9999 draws). Ori's seeds "
                "differ only in their evaluation episodes, so Ori's share is the test's false-alarm rate; a repairer's "
