@@ -59,6 +59,8 @@ def test_rollout_table():
         (["rollout", "--task", "cube_stack", "--episodes", "0"], "argument --episodes: must be at least 1"),
         (["rq1", "--tasks", "point_reach,stacking"], "unknown task 'stacking'; choose from: point_reach"),
         (["rq1", "--policies", "scripted,zoo:sac"], "unknown policy 'zoo:sac'"),
+        (["sweep", "--executor", "dask"], "unknown executor 'dask'; choose one of: local, ray"),
+        (["sweep", "--heartbeat", "-1"], "--heartbeat -1: give seconds between heartbeats, or 0 for none"),
     ],
 )
 def test_bad_names_exit_2_with_the_choices_and_no_traceback(args, message):

@@ -83,12 +83,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     if args.executor not in EXECUTORS:
         raise UsageError(f"unknown executor {args.executor!r}; choose one of: {', '.join(EXECUTORS)}")
+    if not args.heartbeat >= 0:  # NaN too
+        raise UsageError(f"--heartbeat {args.heartbeat:g}: give seconds between heartbeats, or 0 for none")
     args.tasks = list(TASKS) if args.tasks == ["all"] else args.tasks
     args.policies = [p if p == "scripted" or p.startswith("zoo:") else f"zoo:{p}" for p in args.algos]
     configs = cell_configs(args)
     terminal = sys.stderr.isatty()
     summary = sweep(configs, Path(args.out), args.executor, args.jobs, args.address, cache_dir=args.cache,
-                    fresh=args.fresh, progress=terminal,
+                    fresh=args.fresh, progress=terminal, heartbeat=args.heartbeat,
                     log=None if terminal else lambda line: print(line, file=sys.stderr, flush=True))
     if args.json:
         print(json.dumps({"cells": len(configs), **summary.as_dict()}))
@@ -157,6 +159,9 @@ def register(sub) -> None:
                                                                      "(default: none)")
     p.add_argument("--executor", default="local", help="local (a process pool) or ray (default: local)")
     p.add_argument("--address", default=None, help="Ray cluster address, e.g. auto (default: start a local Ray)")
+    p.add_argument("--heartbeat", type=float, default=300.0,
+                   help="seconds without a cell ending after which each running cell's progress is said; "
+                        "0 for none (default: 300; with --jobs 2 or more, or Ray)")
     add_cell_arguments(p, seeds=3)  # the grid's
     p.set_defaults(func=cmd_sweep)
 

@@ -10,11 +10,13 @@ runs only those (when its pipeline still replays). A cell that fails inside (a s
 error, a degenerate dataset, a bug) is recorded as failed with its reason and does not
 stop the others. The cache folder must be shared by the workers for the waves to help;
 on a cluster without a shared disk each node makes what it lacks, which gives the same
-results, only slower."""
+results, only slower (and the driver hears nothing from a running cell: its heartbeat file
+is on the node's disk)."""
 from __future__ import annotations
 
 import time
 import traceback
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -23,6 +25,7 @@ from tqdm import tqdm
 
 from mortar_bench.harness.cache import DEFAULT_DIR, Cache
 from mortar_bench.harness.cell import CellConfig, CellResult, prepare, run_cell
+from mortar_bench.harness.heartbeat import beating, heartbeat_path, running_line
 from mortar_bench.harness.results import covers, stored, write_cell, write_result
 
 EXECUTORS = ("local", "ray")
@@ -46,17 +49,22 @@ def prepare_task(config: dict[str, Any], stage: str, cache_dir: str, fresh: bool
     prepare(_config(config), Cache(cache_dir, fresh), stage)
 
 
-def cell_task(config: dict[str, Any], cache_dir: str, earlier: dict[str, Any] | None = None) -> dict[str, Any]:
+def cell_task(config: dict[str, Any], cache_dir: str, earlier: dict[str, Any] | None = None,
+              heartbeat: float = 0.0) -> dict[str, Any]:
     """The cell's result as JSON; an unexpected error inside becomes a failed result.
-    ``earlier``: its stored result, whose methods are kept if its pipeline replays."""
+    ``earlier``: its stored result, whose methods are kept if its pipeline replays;
+    ``heartbeat`` > 0: the cell's progress bars go to its heartbeat file (at most every
+    ``heartbeat`` seconds, and every 5 s at most often) for the driver to read."""
     cfg = _config(config)
     start = time.perf_counter()
-    try:
-        result = run_cell(cfg, Cache(cache_dir), earlier=earlier)
-    except Exception as err:  # noqa: BLE001 - recorded with its reason; the sweep goes on
-        last = traceback.format_exception_only(type(err), err)[-1].strip()
-        result = CellResult(cfg, "failed", f"{type(err).__name__} in the cell: {last}",
-                            seconds=time.perf_counter() - start)
+    beat = beating(heartbeat_path(cache_dir, cfg.cell_id), min(heartbeat, 5.0)) if heartbeat > 0 else nullcontext()
+    with beat:
+        try:
+            result = run_cell(cfg, Cache(cache_dir), earlier=earlier, progress=heartbeat > 0)
+        except Exception as err:  # noqa: BLE001 - recorded with its reason; the sweep goes on
+            last = traceback.format_exception_only(type(err), err)[-1].strip()
+            result = CellResult(cfg, "failed", f"{type(err).__name__} in the cell: {last}",
+                                seconds=time.perf_counter() - start)
     return result.to_json()
 
 
@@ -76,6 +84,9 @@ def _waves(configs: Sequence[CellConfig]) -> list[tuple[str, list[CellConfig]]]:
 # -- executors -------------------------------------------------------------------------------
 
 Submit = Callable[[Callable, tuple], Any]
+#: what ``map_unordered`` yields: (index, result, error) as each job ends, and None each time
+#: ``tick`` seconds pass without one ending (the driver's moment to read the heartbeats)
+Outcome = tuple[int, Any, BaseException | None] | None
 
 
 class LocalExecutor:
@@ -94,9 +105,10 @@ class LocalExecutor:
             from mortar_bench.parallel import worker_pool
 
             self.pool = worker_pool(workers)
+        self.in_process = self.pool is None  # nobody is left to wait, so no ticks and no heartbeats
 
-    def map_unordered(self, fn: Callable, args: list[tuple]) -> Iterable[tuple[int, Any, BaseException | None]]:
-        """(index, result, error) in completion order."""
+    def map_unordered(self, fn: Callable, args: list[tuple], tick: float | None = None) -> Iterable[Outcome]:
+        """Outcomes in completion order (ticks only from a pool)."""
         if self.pool is None:
             from mortar_bench.parallel import one_thread
 
@@ -108,12 +120,17 @@ class LocalExecutor:
                 except Exception as err:  # noqa: BLE001
                     yield i, None, err
             return
-        from concurrent.futures import as_completed
+        from concurrent.futures import FIRST_COMPLETED, wait
 
         futures = {self.pool.submit(fn, *a): i for i, a in enumerate(args)}
-        for future in as_completed(futures):
-            err = future.exception()
-            yield futures[future], None if err else future.result(), err
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=tick, return_when=FIRST_COMPLETED)
+            if not done:
+                yield None
+            for future in done:
+                err = future.exception()
+                yield futures[future], None if err else future.result(), err
 
     def close(self, wait: bool = True) -> None:
         if self.pool is not None:
@@ -140,14 +157,17 @@ class RayExecutor:
                 kwargs["num_cpus"] = workers
             ray.init(address=address, **kwargs)
         self.remote = {}
+        self.in_process = False
 
-    def map_unordered(self, fn: Callable, args: list[tuple]) -> Iterable[tuple[int, Any, BaseException | None]]:
+    def map_unordered(self, fn: Callable, args: list[tuple], tick: float | None = None) -> Iterable[Outcome]:
         ray = self.ray
         remote = self.remote.setdefault(fn, ray.remote(num_cpus=1, max_retries=0)(fn))
         refs = {remote.remote(*a): i for i, a in enumerate(args)}
         pending = list(refs)
         while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
+            ready, pending = ray.wait(pending, num_returns=1, timeout=tick)
+            if not ready:
+                yield None
             for ref in ready:
                 try:
                     yield refs[ref], ray.get(ref), None
@@ -180,10 +200,12 @@ def _cell_line(cell_id: str, finished: int, total: int, seconds: float, status: 
 
 def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local", workers: int = 1,
           address: str | None = None, cache_dir: str | Path = DEFAULT_DIR, fresh: bool = False,
-          progress: bool = False, log: Callable[[str], Any] | None = None) -> SweepSummary:
+          progress: bool = False, log: Callable[[str], Any] | None = None, heartbeat: float = 0.0) -> SweepSummary:
     """Run ``configs`` on ``executor``; ``progress`` draws bars (a terminal), ``log`` takes one
     line per finished cell with the estimated time left (a log file, where a bar shows nothing
-    until the sweep ends)."""
+    until the sweep ends). ``heartbeat`` > 0: after that many seconds without a cell ending,
+    one line per running cell says how long it has run and what its own progress bar shows
+    (on the bar, or to ``log``); a pool or Ray only, for one job runs in the driver."""
     out, summary, start = Path(out), SweepSummary(), time.perf_counter()
     for config in configs:
         config.validate()
@@ -207,11 +229,24 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
             wave = pool.map_unordered(prepare_task, args)
             for _ in tqdm(wave, total=len(args), desc=f"sweep: {stage}", unit="job", disable=not progress, leave=False):
                 pass
-        args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir), e) for c, e in zip(todo, earlier)]
+        beat = 0.0 if pool.in_process else heartbeat
+        args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir), e, beat) for c, e in zip(todo, earlier)]
+        beats = {c.cell_id: heartbeat_path(cache_dir, c.cell_id) for c in todo}  # of the cells not ended yet
+        for path in beats.values():
+            path.unlink(missing_ok=True)  # left by a worker that died: not this sweep's word
         bar = tqdm(total=len(todo), desc="sweep: cells", unit="cell", disable=not progress)
-        cells_start = time.perf_counter()
-        for finished, (i, result, err) in enumerate(pool.map_unordered(cell_task, args), start=1):
-            config, status = todo[i], "failed"
+        say = bar.write if progress else log
+        cells_start, finished = time.perf_counter(), 0
+        for outcome in pool.map_unordered(cell_task, args, tick=beat or None):
+            if outcome is None:
+                for cell_id, path in beats.items():
+                    line = running_line(path, cell_id)
+                    if line and say is not None:
+                        say(line)
+                continue
+            i, result, err = outcome
+            config, status, finished = todo[i], "failed", finished + 1
+            beats.pop(config.cell_id)
             if err is not None and isinstance(err, pool.lost_errors):
                 summary.lost.append(config.cell_id)
                 status = "lost"
@@ -236,5 +271,8 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
         raise
     else:
         pool.close()
+    finally:
+        for config in todo:  # a lost or abandoned worker's word is stale now
+            heartbeat_path(cache_dir, config.cell_id).unlink(missing_ok=True)
     summary.seconds = time.perf_counter() - start
     return summary

@@ -31,13 +31,16 @@ def cell_files(folder):
 
 @pytest.fixture(scope="module")
 def local_run(tmp_path_factory):
+    """With heartbeats (the cells' own progress bars on) every 0.2 s, which Ray's run below
+    goes without: equal files then also say that drawing the bars changes nothing."""
     out, cache = tmp_path_factory.mktemp("local"), tmp_path_factory.mktemp("local_cache")
-    summary = sweep(CONFIGS, out, "local", workers=2, cache_dir=cache)
-    return out, cache, summary
+    said = []
+    summary = sweep(CONFIGS, out, "local", workers=2, cache_dir=cache, heartbeat=0.2, log=said.append)
+    return out, cache, summary, said
 
 
 def test_local_pool_runs_every_cell_then_skips_them(local_run):
-    out, cache, summary = local_run
+    out, cache, summary, _ = local_run
     assert sorted(summary.done) == sorted(c.cell_id for c in CONFIGS) and not summary.failed
     again = sweep(CONFIGS, out, "local", workers=2, cache_dir=cache)
     assert sorted(again.skipped) == sorted(summary.done) and not again.done
@@ -46,7 +49,7 @@ def test_local_pool_runs_every_cell_then_skips_them(local_run):
 def test_a_sweep_asked_for_one_more_method_adds_it_to_the_finished_cells(local_run, tmp_path):
     import shutil
 
-    out, cache, _ = local_run
+    out, cache, _, _ = local_run
     shutil.copytree(out, tmp_path / "cells")
     more = [CellConfig(**{**c.__dict__, "methods": ("none", "safeexp", "mortar", "sham")}) for c in CONFIGS]
     summary = sweep(more, tmp_path / "cells", "local", workers=1, cache_dir=cache)
@@ -65,11 +68,11 @@ def test_a_failed_extension_keeps_the_finished_cell(local_run, tmp_path, monkeyp
 
     from mortar_bench.harness.cell import CellResult
 
-    out, cache, _ = local_run
+    out, cache, _, _ = local_run
     shutil.copytree(out, tmp_path / "cells")
     reason = "branch predictor: every training trajectory satisfies the standard spec"
     monkeypatch.setattr(sweep_module, "prepare_task", lambda *a: None)
-    monkeypatch.setattr(sweep_module, "run_cell", lambda config, cache, earlier=None: CellResult(config, "failed", reason))
+    monkeypatch.setattr(sweep_module, "run_cell", lambda config, cache, earlier=None, progress=False: CellResult(config, "failed", reason))
     more = [CellConfig(**{**CONFIGS[0].__dict__, "methods": ("none", "safeexp", "mortar", "mortar-cf")})]
     for attempt in (1, 2):
         summary = sweep(more, tmp_path / "cells", "local", workers=1, cache_dir=cache)
@@ -80,9 +83,25 @@ def test_a_failed_extension_keeps_the_finished_cell(local_run, tmp_path, monkeyp
         assert [(f["methods"], f["reason"]) for f in stored["failed_extensions"]] == [(["mortar-cf"], reason)] * attempt
 
 
+def test_a_pool_says_what_each_running_cell_is_doing_and_clears_its_word_after(local_run):
+    """A PyBullet strict cell runs for an hour; the log must not be silent meanwhile."""
+    import re
+
+    from mortar_bench.harness.heartbeat import FOLDER
+
+    _, cache, _, said = local_run
+    running = [line for line in said if line.startswith("sweep: running ")]
+    assert running, said
+    ids = "|".join(re.escape(c.cell_id) for c in CONFIGS)
+    pattern = re.compile(rf"sweep: running ({ids}) for \d+ min: (starting|.*\d+/\d+.*)")
+    assert all(pattern.fullmatch(line) for line in running), running
+    assert any(re.search(r"\d+/\d+", line) for line in running), running  # a bar's count, not only "starting"
+    assert not list((cache / FOLDER).glob("*")), "heartbeat files left behind"
+
+
 def test_ray_gives_the_same_cell_files_as_the_local_pool(local_run, tmp_path):
     ray = pytest.importorskip("ray")
-    out, _, _ = local_run
+    out, _, _, _ = local_run
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         summary = sweep(CONFIGS, tmp_path / "ray", "ray", workers=2, cache_dir=tmp_path / "ray_cache")
@@ -102,7 +121,7 @@ def test_a_sweep_into_a_log_file_writes_a_line_per_finished_cell(local_run, tmp_
 
     from mortar_bench.cli import main
 
-    out, cache, _ = local_run
+    out, cache, _, _ = local_run
     shutil.copytree(out, tmp_path / "cells")
     (tmp_path / "cells" / f"{CONFIGS[1].cell_id}.json").unlink()
     assert main(["sweep", "--backends", "mujoco", "--tasks", "point_reach", "--algos", "scripted", "--profile", "smoke",
@@ -122,7 +141,7 @@ def test_the_time_left_extrapolates_the_cells_finished_so_far():
 def test_a_failing_cell_is_recorded_and_rerun_the_others_go_on(tmp_path, monkeypatch):
     real = sweep_module.run_cell
 
-    def flaky(config, cache, earlier=None):
+    def flaky(config, cache, earlier=None, progress=False):
         if config.spec == "strict":
             raise RuntimeError("simulated simulator crash")
         return real(config, cache, earlier=earlier)
@@ -144,9 +163,9 @@ def test_a_lost_worker_leaves_its_cell_unwritten(tmp_path, monkeypatch):
         pass
 
     class FakeExecutor:
-        lost_errors = (Lost,)
+        lost_errors, in_process = (Lost,), False
 
-        def map_unordered(self, fn, args):
+        def map_unordered(self, fn, args, tick=None):
             for i, a in enumerate(args):
                 if fn is sweep_module.prepare_task:
                     yield i, None, None
