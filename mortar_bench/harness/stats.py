@@ -7,6 +7,7 @@ import numpy as np
 from scipy.stats import binomtest
 
 CONFIDENCE = 0.95
+LEVEL = round(1 - CONFIDENCE, 12)  # every test's significance level: the report's * and its gains
 
 
 def wilson(successes: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:

@@ -8,7 +8,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from mortar_bench.harness.stats import mcnemar, wilson
+from mortar_bench.harness.stats import LEVEL, mcnemar, wilson
 
 LABELS = {"none": "Ori", "safeexp": "SafeExp", "mortar": "MORTAR", "nm3": "NM(3)", "nm100": "NM(100)",
           "co3": "CO(3)", "co100": "CO(100)", "mortar+": "MORTAR+", "mortar-carry": "MORTAR-carry",
@@ -133,7 +133,7 @@ def _marks(summaries: dict[str, dict[str, Any]]) -> set[str]:
 
 
 def _significance(s: dict[str, Any]) -> str:
-    star = "*" if s["p_value"] < 0.05 else ""
+    star = "*" if s["p_value"] < LEVEL else ""
     return f"+{s['gained']} −{s['lost']} p={s['p_value']:.2g}{star}"
 
 

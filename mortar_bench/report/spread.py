@@ -7,10 +7,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from mortar_bench.harness.stats import CONFIDENCE, seed_homogeneity
+from mortar_bench.harness.stats import LEVEL, seed_homogeneity
 from mortar_bench.report.cells import LABELS, POLICY_LABELS
 
-LEVEL = round(1 - CONFIDENCE, 12)  # the level of every other test in the report
 SPREAD_NOTE = ("Each (row, method) with two or more pipeline seeds is tested for one success rate across its seeds "
                "(χ² of seeds × outcome, p by Monte Carlo over tables with the same margins, 9999 draws). Ori's seeds "
                "differ only in their evaluation episodes, so Ori's share is the test's false-alarm rate; a repairer's "
@@ -39,7 +38,7 @@ def spread_section(groups: dict[tuple, dict[str, Any]], methods: list[str]) -> s
     tested = seed_spread(groups, methods)
     if not tested:
         return "No row has two or more pipeline seeds.\n"
-    lines = ["| method | rows tested | seeds disagree (p < 0.05) | share |", "|---|---|---|---|"]
+    lines = [f"| method | rows tested | seeds disagree (p < {LEVEL:g}) | share |", "|---|---|---|---|"]
     for m in methods:
         mine = [t for t in tested if t["method"] == m]
         if mine:
