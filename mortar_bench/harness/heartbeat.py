@@ -36,7 +36,7 @@ class BarFile(io.TextIOBase):
 
     def __init__(self, path: Path, every: float, passthrough: TextIO, clock: Callable[[], float] = time.monotonic):
         self.path, self.every, self.passthrough, self.clock = path, every, passthrough, clock
-        self.started, self.line, self.written = time.time(), "starting", None
+        self.started, self.line = time.time(), "starting"
         self._save()
 
     def write(self, text: str) -> int:
@@ -48,11 +48,11 @@ class BarFile(io.TextIOBase):
         line = next((s for s in reversed(segments) if s), None)
         if line is not None:
             self.line = line
-            if self.written is None or self.clock() - self.written >= self.every:
+            if self.clock() - self.written >= self.every:
                 self._save()
         return len(text)
 
-    def _save(self) -> None:
+    def _save(self) -> None:  # also the cell's first word, so that a waiting driver sees it has started
         write_atomic(self.path, json.dumps({"started": self.started, "line": self.line}))
         self.written = self.clock()
 

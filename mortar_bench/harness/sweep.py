@@ -53,8 +53,8 @@ def cell_task(config: dict[str, Any], cache_dir: str, earlier: dict[str, Any] | 
               heartbeat: float = 0.0) -> dict[str, Any]:
     """The cell's result as JSON; an unexpected error inside becomes a failed result.
     ``earlier``: its stored result, whose methods are kept if its pipeline replays;
-    ``heartbeat`` > 0: the cell's progress bars go to its heartbeat file (at most every
-    ``heartbeat`` seconds, and every 5 s at most often) for the driver to read."""
+    ``heartbeat`` > 0: the cell's progress bars go to its heartbeat file, for the driver to
+    read, written at most every ``min(heartbeat, 5)`` seconds."""
     cfg = _config(config)
     start = time.perf_counter()
     beat = beating(heartbeat_path(cache_dir, cfg.cell_id), min(heartbeat, 5.0)) if heartbeat > 0 else nullcontext()
