@@ -83,7 +83,6 @@ def _waves(configs: Sequence[CellConfig]) -> list[tuple[str, list[CellConfig]]]:
 
 # -- executors -------------------------------------------------------------------------------
 
-Submit = Callable[[Callable, tuple], Any]
 #: what ``map_unordered`` yields: (index, result, error) as each job ends, and None each time
 #: ``tick`` seconds pass without one ending (the driver's moment to read the heartbeats)
 Outcome = tuple[int, Any, BaseException | None] | None
