@@ -30,6 +30,14 @@ def mcnemar(baseline: Sequence[bool], treated: Sequence[bool]) -> dict[str, floa
     return {"gained": gained, "lost": lost, "p_value": float(p)}
 
 
+def outcome(test: dict[str, float | int], level: float = LEVEL) -> int:
+    """+1 for a significant gain, −1 for a significant loss, 0 otherwise, from a
+    :func:`mcnemar` result: one rule, so the report's tables cannot disagree on a cell."""
+    if test["p_value"] >= level:
+        return 0
+    return int(np.sign(test["gained"] - test["lost"]))
+
+
 def seed_homogeneity(successes: Sequence[int], episodes: Sequence[int], resamples: int = 9999,
                      seed: int = 0) -> float:
     """p of "every pipeline seed has the same success rate": the χ² test of the seeds × outcome

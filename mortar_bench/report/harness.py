@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from mortar_bench.harness.results import read_cells, write_csv
-from mortar_bench.harness.stats import LEVEL, aggregate, mcnemar, probability_of_improvement
+from mortar_bench.harness.stats import LEVEL, aggregate, mcnemar, outcome, probability_of_improvement
 from mortar_bench.io import write_atomic
 from mortar_bench.report.cells import (LABELS, POLICY_LABELS, carried_rows, comparison_table, fault_label,
                                        fault_name, method_summary, method_times, pooled, timing_table)
@@ -206,8 +206,8 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
         step = float(np.mean(steps)) if steps else float("nan")
         reach = [c["methods"]["mortar"].get("repairs_reaching_threshold", float("nan")) for c in group["cells"]]
         reach_mean = float(np.nanmean(reach)) if np.any(np.isfinite(reach)) else float("nan")
-        if mortar["p_value"] < LEVEL:
-            reading = "gain" if mortar["gained"] > mortar["lost"] else "loss"
+        if outcome(mortar):
+            reading = "gain" if outcome(mortar) > 0 else "loss"
         elif ori["rate"] >= 0.95:
             reading = "Ori at ceiling"
         elif step < 0.05:
@@ -272,11 +272,8 @@ def weak_cells_table(cells: list[dict]) -> str:
 
 def _outcomes(cell: dict, methods: list[str]) -> dict[str, int]:
     ori = np.array(cell["methods"]["none"]["robustness"]) > 0
-    outcome = {}
-    for m in (m for m in methods if m in cell["methods"]):
-        test = mcnemar(ori, np.array(cell["methods"][m]["robustness"]) > 0)
-        outcome[m] = int(np.sign(test["gained"] - test["lost"])) if test["p_value"] < LEVEL else 0
-    return outcome
+    return {m: outcome(mcnemar(ori, np.array(cell["methods"][m]["robustness"]) > 0))
+            for m in methods if m in cell["methods"]}
 
 
 def rq3_summary(cells: list[dict]) -> str:
@@ -328,8 +325,7 @@ def targets(groups: dict[tuple, dict]) -> str:
     beats_safeexp = [k for k, g in standard if "safeexp" in g["methods"] and
                      method_summary(g["methods"]["mortar"])["rate"] > method_summary(g["methods"]["safeexp"])["rate"]]
     hard = [(k, g) for k, g in groups.items() if "mortar" in g["methods"] and method_summary(g["methods"]["none"])["rate"] < 0.95]
-    significant = [k for k, g in hard if method_summary(g["methods"]["mortar"])["p_value"] < LEVEL
-                   and method_summary(g["methods"]["mortar"])["gained"] > method_summary(g["methods"]["mortar"])["lost"]]
+    significant = [k for k, g in hard if outcome(method_summary(g["methods"]["mortar"])) > 0]
     lines = [f"- MORTAR's interval reaches Ori's rate on {len(not_worse)} of {len(standard)} standard-spec rows.",
              f"- MORTAR above SafeExp on {len(beats_safeexp)} of {sum('safeexp' in g['methods'] for _, g in standard)} "
              "standard-spec rows.",

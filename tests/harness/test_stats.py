@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from mortar_bench.harness.stats import aggregate, mcnemar, probability_of_improvement, seed_homogeneity, wilson
+from mortar_bench.harness.stats import (aggregate, mcnemar, outcome, probability_of_improvement, seed_homogeneity,
+                                        wilson)
 
 
 @pytest.mark.parametrize("k,n", [(0, 10), (7, 10), (82, 100), (100, 100)])
@@ -25,6 +26,14 @@ def test_exact_mcnemar_counts_discordant_pairs_only():
     assert mcnemar([True, False], [True, False])["p_value"] == 1.0
     with pytest.raises(ValueError, match="equal lengths"):
         mcnemar([True], [True, False])
+
+
+def test_outcome_is_the_sign_of_a_significant_difference_only():
+    ori = [False] * 10 + [True] * 90
+    assert outcome(mcnemar(ori, [True] * 100)) == 1          # +10 −0, p ≈ 0.002
+    assert outcome(mcnemar([True] * 100, ori)) == -1         # the reverse
+    assert outcome(mcnemar(ori, [True] * 2 + ori[2:])) == 0  # +2 −0, p = 0.5
+    assert outcome({"gained": 10, "lost": 0, "p_value": 0.002}, level=0.001) == 0
 
 
 def test_rliable_aggregates_are_seeded_and_leave_the_global_generator_alone():
