@@ -206,8 +206,9 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
         step = float(np.mean(steps)) if steps else float("nan")
         reach = [c["methods"]["mortar"].get("repairs_reaching_threshold", float("nan")) for c in group["cells"]]
         reach_mean = float(np.nanmean(reach)) if np.any(np.isfinite(reach)) else float("nan")
-        if outcome(mortar):
-            reading = "gain" if outcome(mortar) > 0 else "loss"
+        change = outcome(mortar)
+        if change:
+            reading = "gain" if change > 0 else "loss"
         elif ori["rate"] >= 0.95:
             reading = "Ori at ceiling"
         elif step < 0.05:
