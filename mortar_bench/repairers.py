@@ -33,8 +33,9 @@ class Artefacts:
     on validation seeds among :data:`SELECTABLE` (``select_settings``, for ``mortar-select``), and
     M fitted to the sign of ψ on rank-scaled observations (``sign_predictor``, for
     ``mortar-sign``) with the choice among :data:`SIGN_SELECTABLE` (``sign_select_settings``, for
-    ``mortar-select-sign``), and the choice among :data:`NM_SELECTABLE` (``nm_select_settings``, for
-    ``mortar-select-nm``). ``alpha`` is
+    ``mortar-select-sign``), and the choices among :data:`NM_SELECTABLE` (``nm_select_settings``, for
+    ``mortar-select-nm``) and :data:`UNION_SELECTABLE` (``union_select_settings``, for
+    ``mortar-select-union``). ``alpha`` is
     the patch scale α every predictor-based repairer applies (paper §3.3), so that a study of
     α (``repair-eval --alpha``) goes through the same factories as the harness."""
 
@@ -47,6 +48,7 @@ class Artefacts:
     sign_predictor: FastPredictor | None = None
     sign_select_settings: dict[str, Any] | None = None
     nm_select_settings: dict[str, Any] | None = None
+    union_select_settings: dict[str, Any] | None = None
     alpha: float = ALPHA
 
     def need(self, what: str, method: str) -> Any:
@@ -112,6 +114,11 @@ SIGN_SELECTABLE = ("none", "mortar", "mortar-sign")
 #: action where 3 × 0.1 cannot and without a fault follows M's error off course; Nelder-Mead
 #: rather than COBYLA because its 100-iteration repair costs about a twentieth as much (make bench)
 NM_SELECTABLE = ("none", "mortar", "nm100")
+#: what mortar-select-union chooses among: mortar-select's and mortar-select-nm's candidates
+#: together, since they gain on different cells (mortar-cf where a carried patch on the policy's
+#: own outcomes helps, NM(100) where the long search takes action noise back out); the paper's
+#: MORTAR before the two it competes with, so it wins their ties
+UNION_SELECTABLE = ("none", "mortar", "mortar-cf", "nm100")
 
 
 def _selected(method: str, settings: str, candidates: tuple[str, ...]) -> Factory:
@@ -183,6 +190,9 @@ BUILTIN_REPAIRERS: tuple[RepairerEntry, ...] = (
                   "whichever of not repairing, MORTAR and MORTAR's repair problem solved by Nelder-Mead (NM(100)) "
                   "does best on the cell's validation seeds (not repairing wins ties)",
                   needs=("predictor", "nm_select_settings")),
+    RepairerEntry("mortar-select-union", _selected("mortar-select-union", "union_select_settings", UNION_SELECTABLE),
+                  "whichever of not repairing, MORTAR, mortar-cf and NM(100) does best on the cell's validation seeds "
+                  "(not repairing wins ties)", needs=("predictor", "branch_predictor", "union_select_settings")),
     RepairerEntry("sham", lambda artefacts: ShamRepairer(artefacts.need("predictor", "sham"), alpha=artefacts.alpha),
                   "control: MORTAR's monitor and step budget with random step signs instead of ∇ₐM's",
                   needs=("predictor",)),

@@ -30,8 +30,8 @@ CODE_OF: dict[str, tuple[str, ...]] = {
     "safety_layer": ("mortar_bench.baselines.safeexp", "mortar_bench.tasks"),
     "episodes": _EPISODES,
     # settings chosen on validation episodes are made by the same code as the episodes
-    **dict.fromkeys(("bim_settings", "cf_settings", "select_settings", "sign_select_settings", "nm_select_settings"),
-                     _EPISODES),
+    **dict.fromkeys(("bim_settings", "cf_settings", "select_settings", "sign_select_settings", "nm_select_settings",
+                     "union_select_settings", "validation"), _EPISODES),
 }
 
 

@@ -24,7 +24,8 @@ from mortar_bench.harness.profiles import Profile, get_profile
 from mortar_bench.harness.stats import mcnemar, wilson
 from mortar_bench.mortar.repair import PSI_THRES
 from mortar_bench.parallel import map_chunks, one_thread
-from mortar_bench.repairers import NM_SELECTABLE, SELECTABLE, SIGN_SELECTABLE, artefacts_needed, repairer_entries
+from mortar_bench.repairers import (NM_SELECTABLE, SELECTABLE, SIGN_SELECTABLE, UNION_SELECTABLE, artefacts_needed,
+                                   repairer_entries)
 
 #: seeds: a pipeline seed's dataset, then evaluation, apart from each other and from the
 #: noise search's pilot seeds (1,000,000 + i); seed s uses [s·10⁷, s·10⁷ + 10⁶)
@@ -45,11 +46,13 @@ CF_CANDIDATES = ({"epsilon": 0.1, "iterations": 3}, {"epsilon": 0.0, "iterations
 SELECT_CANDIDATES = tuple({"method": m} for m in SELECTABLE)
 SIGN_SELECT_CANDIDATES = tuple({"method": m} for m in SIGN_SELECTABLE)
 NM_SELECT_CANDIDATES = tuple({"method": m} for m in NM_SELECTABLE)
+UNION_SELECT_CANDIDATES = tuple({"method": m} for m in UNION_SELECTABLE)
 #: each setting tuned on validation seeds: its repairer and candidates
 TUNED = {"bim_settings": ("mortar+", BIM_CANDIDATES), "cf_settings": ("mortar-cf+", CF_CANDIDATES),
          "select_settings": ("mortar-select", SELECT_CANDIDATES),
          "sign_select_settings": ("mortar-select-sign", SIGN_SELECT_CANDIDATES),
-         "nm_select_settings": ("mortar-select-nm", NM_SELECT_CANDIDATES)}
+         "nm_select_settings": ("mortar-select-nm", NM_SELECT_CANDIDATES),
+         "union_select_settings": ("mortar-select-union", UNION_SELECT_CANDIDATES)}
 CHUNK = 10  # episodes per worker task
 NOISE_BAND = (0.4, 0.8)  # noisy success the dataset aims at (paper Table 3)
 #: quantiles of the per-step times kept in a result, for distribution plots
@@ -454,16 +457,30 @@ def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str
     """The Artefacts field ``kind`` of ``method`` (``job_for(candidate)`` evaluates it): the
     candidate with the highest success on validation seeds (never the evaluation seeds), the
     first winning ties: mortar+'s ε and iteration count, mortar-cf+'s repair or not,
-    mortar-select's, mortar-select-sign's and mortar-select-nm's repairer. ``model``
-    names the fitted file the candidates repair with, for the cache key."""
+    mortar-select's, mortar-select-sign's, mortar-select-nm's and mortar-select-union's
+    repairer. ``model`` names the fitted files the candidates repair with, for the cache key.
+    A candidate that is a repairer (``{"method": m}``) is validated once per cell, whichever
+    selector asks, since its episodes depend on m and the models m reads alone: the selectors
+    whose candidates overlap (mortar-select-union's are mortar-select's and mortar-select-nm's)
+    then share them."""
     seeds = validation_seeds(config.seed, profile.validation)
+    entries = repairer_entries()
+
+    def measured(candidate: dict) -> dict[str, float]:
+        rows = _evaluate(job_for(candidate), [(method, s) for s in seeds], jobs, progress,
+                         f"{_desc(config)} validate {method} {candidate}")
+        return {"success_rate": float(np.mean([r["robustness"][config.spec] > 0 for r in rows]))}
+
+    def success(candidate: dict) -> float:
+        if set(candidate) != {"method"}:
+            return measured(candidate)["success_rate"]
+        reads = {need: model[need] for need in entries[candidate["method"]].needs}  # models only
+        return cache.get_json("validation", {**_policy_fields(config), "spec": config.spec, "fault": fault.label(),
+                                             "seeds": [seeds[0], len(seeds)], "method": candidate["method"],
+                                             "models": reads}, lambda: measured(candidate))["success_rate"]
 
     def make() -> dict[str, Any]:
-        tried = []
-        for candidate in candidates:
-            rows = _evaluate(job_for(candidate), [(method, s) for s in seeds], jobs, progress,
-                             f"{_desc(config)} validate {method} {candidate}")
-            tried.append({**candidate, "success_rate": float(np.mean([r["robustness"][config.spec] > 0 for r in rows]))})
+        tried = [{**candidate, "success_rate": success(candidate)} for candidate in candidates]
         best = max(tried, key=lambda t: t["success_rate"])  # max keeps the first of equals
         return {"chosen": {k: best[k] for k in candidates[0]}, "validation": tried,
                 "seeds": [seeds[0], len(seeds)]}

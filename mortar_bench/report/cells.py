@@ -14,7 +14,8 @@ LABELS = {"none": "Ori", "safeexp": "SafeExp", "mortar": "MORTAR", "nm3": "NM(3)
           "co3": "CO(3)", "co100": "CO(100)", "mortar+": "MORTAR+", "mortar-carry": "MORTAR-carry",
           "mortar-cf": "MORTAR-CF", "mortar-cf+": "MORTAR-CF+", "mortar-select": "MORTAR-select",
           "mortar-sign": "MORTAR-sign", "mortar-select-sign": "MORTAR-select-sign",
-          "mortar-select-nm": "MORTAR-select-NM", "sham": "sham"}
+          "mortar-select-nm": "MORTAR-select-NM", "mortar-select-union": "MORTAR-select-union",
+          "sham": "sham"}
 POLICY_LABELS = {"zoo:ppo": "PPO", "zoo:trpo": "TRPO", "scripted": "scripted"}
 #: the parts of a control step a cell times (``<part>_time`` in a method result)
 TIMED = ("policy", "step", "repair")

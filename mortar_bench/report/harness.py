@@ -19,7 +19,8 @@ RQ2_METHODS = ("none", "safeexp", "mortar")
 #: one colour per method in every plot
 COLOURS = {"none": "C0", "safeexp": "C1", "mortar": "C2", "mortar+": "C3", "nm3": "C4", "nm100": "C5", "co3": "C6",
            "co100": "C7", "mortar-cf": "C8", "mortar-sign": "C9", "mortar-carry": "#aec7e8", "mortar-cf+": "#dbdb8d",
-           "mortar-select": "#98df8a", "mortar-select-sign": "#9edae5", "mortar-select-nm": "#f7b6d2", "sham": "#c49c94"}
+           "mortar-select": "#98df8a", "mortar-select-sign": "#9edae5", "mortar-select-nm": "#f7b6d2",
+           "mortar-select-union": "#ff9896", "sham": "#c49c94"}
 REPAIR_NOTE = ("Share of steps repaired; in brackets, of the repaired steps, the share whose repaired action the "
                "method's own model predicts safe (M ≥ ψ_thres for MORTAR and the optimisers; for SafeExp the "
                "linearised constraint, whose projection lands on the boundary itself and, by the 1e-8 in its "
@@ -232,7 +233,7 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
 
 #: MORTAR's variants and the sham control, compared with Ori and MORTAR on the rows that carry them
 VARIANTS = ("mortar+", "mortar-carry", "mortar-cf", "mortar-cf+", "mortar-select", "mortar-sign", "mortar-select-sign",
-            "mortar-select-nm", "sham")
+            "mortar-select-nm", "mortar-select-union", "sham")
 #: the variants the weak-cell table sets beside MORTAR, cell by cell: all but the carried patch
 #: on the noisy-data M (measured on two cells only) and the control
 WEAK_VARIANTS = tuple(m for m in VARIANTS if m not in ("mortar-carry", "sham"))
@@ -526,7 +527,9 @@ def write_report(folder: Path, out: Path) -> list[Path]:
                      "repairing, MORTAR and mortar-sign does best on the validation seeds, by mortar-select's rule "
                      "(`pipeline.sign_select_settings`). `mortar-select-nm` is whichever of not repairing, MORTAR and "
                      "NM(100) (MORTAR's repair problem solved by Nelder-Mead) does best on the validation seeds, by the "
-                     "same rule (`pipeline.nm_select_settings`). `sham` flags "
+                     "same rule (`pipeline.nm_select_settings`). `mortar-select-union` chooses the same way among the "
+                     "four candidates of mortar-select and mortar-select-nm together "
+                     "(`pipeline.union_select_settings`). `sham` flags "
                      "the same steps as MORTAR and spends the same step budget in random directions: where MORTAR "
                      "does no better than the sham, its effect is that of perturbing the flagged steps, not of ∇ₐM."]
     if any(m in c["methods"] for c in cells for m in WEAK_VARIANTS):

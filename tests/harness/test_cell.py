@@ -4,6 +4,7 @@ computed here by hand from the per-episode robustness."""
 import json
 from dataclasses import replace
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -22,6 +23,15 @@ TINY = profiles.PROFILES["smoke"]
 @pytest.fixture(scope="module")
 def cache_dir(tmp_path_factory):
     return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture
+def unvalidated_cache(cache_dir, tmp_path):
+    """The module's cache without any candidate's validation episodes, so that a test of one
+    selector sees every candidate validated, whichever selectors ran before it."""
+    private = tmp_path / "cache"
+    shutil.copytree(cache_dir, private, ignore=shutil.ignore_patterns("validation"))
+    return private
 
 
 @pytest.fixture(scope="module")
@@ -326,14 +336,14 @@ def test_mortar_cf_fits_on_branches_of_the_policys_own_episodes_and_extends_a_fi
     assert 0 < branch["branch_labels"]["branches"] and result.methods["mortar-cf"]["repair_rate"] > 0
 
 
-def test_mortar_select_runs_the_repairer_its_validation_seeds_chose(cells, cache_dir, monkeypatch):
+def test_mortar_select_runs_the_repairer_its_validation_seeds_chose(cells, unvalidated_cache, monkeypatch):
     from mortar_bench.harness.cell import SELECT_CANDIDATES, VALIDATION_SEED_OFFSET
 
     stored = cells[0][1][2]
     items = _evaluated(monkeypatch)
     config = CellConfig("mujoco", "point_reach", "scripted", "strict",
                         methods=("none", "mortar", "mortar-cf", "mortar-select"), profile="smoke")
-    result = run_cell(config, Cache(cache_dir), earlier=stored)
+    result = run_cell(config, Cache(unvalidated_cache), earlier=stored)
     assert result.status == "done"
     select = result.pipeline["select_settings"]
     assert [t["method"] for t in select["validation"]] == ["none", "mortar", "mortar-cf"] == \
@@ -538,8 +548,8 @@ def test_mortar_sign_repairs_with_its_own_fit_of_the_same_noisy_dataset(cells, c
 @pytest.mark.parametrize("method, kind, candidates, second", [
     ("mortar-select-sign", "sign_select_settings", "SIGN_SELECT_CANDIDATES", "mortar-sign"),
     ("mortar-select-nm", "nm_select_settings", "NM_SELECT_CANDIDATES", "nm100")])
-def test_a_selecting_variant_validates_its_candidates_and_runs_its_choice(cells, cache_dir, monkeypatch, method, kind,
-                                                                          candidates, second):
+def test_a_selecting_variant_validates_its_candidates_and_runs_its_choice(cells, unvalidated_cache, monkeypatch,
+                                                                          method, kind, candidates, second):
     from mortar_bench.harness import cell as cell_module
     from mortar_bench.harness.cell import VALIDATION_SEED_OFFSET
 
@@ -547,7 +557,7 @@ def test_a_selecting_variant_validates_its_candidates_and_runs_its_choice(cells,
     items = _evaluated(monkeypatch)
     config = CellConfig("mujoco", "point_reach", "scripted", "standard",
                         methods=("none", "safeexp", "mortar", second, method), profile="smoke")
-    result = run_cell(config, Cache(cache_dir), earlier=stored)
+    result = run_cell(config, Cache(unvalidated_cache), earlier=stored)
     assert result.status == "done" and "branch_predictor" not in result.pipeline  # no branches to collect
     select = result.pipeline[kind]
     assert [t["method"] for t in select["validation"]] == ["none", "mortar", second] == \
@@ -559,3 +569,31 @@ def test_a_selecting_variant_validates_its_candidates_and_runs_its_choice(cells,
     twin = next(t["method"] for t in select["validation"] if t["success_rate"] == best)
     assert select["chosen"]["method"] == twin
     assert result.methods[method]["robustness"] == result.methods[twin]["robustness"]
+
+
+def test_mortar_select_union_validates_only_what_the_other_selectors_left(cells, unvalidated_cache, monkeypatch):
+    """mortar-select-union's candidates are mortar-select-nm's and mortar-cf: beside
+    mortar-select-nm it measures mortar-cf's validation episodes alone, scores the shared
+    candidates as mortar-select-nm did, and runs the best of the four (the first of equals)."""
+    from mortar_bench.harness.cell import UNION_SELECT_CANDIDATES, VALIDATION_SEED_OFFSET
+
+    stored = cells[0][1][2]
+    nm = run_cell(CellConfig("mujoco", "point_reach", "scripted", "strict",
+                             methods=("none", "mortar", "nm100", "mortar-select-nm"), profile="smoke"),
+                  Cache(unvalidated_cache), earlier=stored)
+    items = _evaluated(monkeypatch)
+    config = CellConfig("mujoco", "point_reach", "scripted", "strict",
+                        methods=("none", "mortar", "nm100", "mortar-cf", "mortar-select-union"), profile="smoke")
+    result = run_cell(config, Cache(unvalidated_cache), earlier=read_cell(write_cell(unvalidated_cache.parent / "cells", nm)))
+    assert nm.status == result.status == "done"
+    union = result.pipeline["union_select_settings"]
+    assert [t["method"] for t in union["validation"]] == ["none", "mortar", "mortar-cf", "nm100"] == \
+        [c["method"] for c in UNION_SELECT_CANDIDATES]
+    validated = [s for m, s in items if m == "mortar-select-union" and s >= VALIDATION_SEED_OFFSET]
+    assert len(validated) == TINY.validation  # mortar-cf's; the other three were measured for mortar-select-nm
+    shared = {t["method"]: t["success_rate"] for t in nm.pipeline["nm_select_settings"]["validation"]}
+    assert {t["method"]: t["success_rate"] for t in union["validation"] if t["method"] in shared} == shared
+    best = max(t["success_rate"] for t in union["validation"])
+    twin = next(t["method"] for t in union["validation"] if t["success_rate"] == best)
+    assert union["chosen"]["method"] == twin
+    assert result.methods["mortar-select-union"]["robustness"] == result.methods[twin]["robustness"]

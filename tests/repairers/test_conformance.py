@@ -46,7 +46,8 @@ def artefacts():
     return Artefacts(predictor=predictor, safety_layer=random_safety_layer(), sign_predictor=sign_predictor,
                      bim_settings={"epsilon": 0.3, "iterations": 10}, branch_predictor=branch_predictor,
                      cf_settings={"epsilon": 0.1, "iterations": 3}, select_settings={"method": "mortar-cf"},
-                     sign_select_settings={"method": "mortar-sign"}, nm_select_settings={"method": "nm100"})
+                     sign_select_settings={"method": "mortar-sign"}, nm_select_settings={"method": "nm100"},
+                     union_select_settings={"method": "mortar-cf"})
 
 
 def bounds(name, artefacts):
@@ -186,13 +187,15 @@ def test_mortar_select_is_the_repairer_its_validation_chose(artefacts):
         make_repairer("mortar-select", dataclasses.replace(artefacts, select_settings=None))
 
 
-@pytest.mark.parametrize("method, field, second, stranger", [
-    ("mortar-select-sign", "sign_select_settings", "mortar-sign", "mortar-cf"),
-    ("mortar-select-nm", "nm_select_settings", "nm100", "co100")])
-def test_a_selecting_variant_builds_the_candidate_its_validation_chose(artefacts, method, field, second, stranger):
+@pytest.mark.parametrize("method, field, candidates, stranger", [
+    ("mortar-select-sign", "sign_select_settings", ("mortar", "mortar-sign"), "mortar-cf"),
+    ("mortar-select-nm", "nm_select_settings", ("mortar", "nm100"), "co100"),
+    ("mortar-select-union", "union_select_settings", ("mortar", "mortar-cf", "nm100"), "mortar-sign")])
+def test_a_selecting_variant_builds_the_candidate_its_validation_chose(artefacts, method, field, candidates, stranger):
     """mortar-select-sign chooses between the two monitors of the noisy data, mortar-select-nm
-    between MORTAR's short BIM and Nelder-Mead's long search on the same M."""
-    for chosen in ("mortar", second):
+    between MORTAR's short BIM and Nelder-Mead's long search on the same M, mortar-select-union
+    among those and mortar-cf's carried patch on the counterfactual M."""
+    for chosen in candidates:
         picked = make_repairer(method, dataclasses.replace(artefacts, **{field: {"method": chosen}}))
         twin = make_repairer(chosen, artefacts)
         assert type(picked) is type(twin) and picked.predictor is twin.predictor
@@ -200,7 +203,7 @@ def test_a_selecting_variant_builds_the_candidate_its_validation_chose(artefacts
         for obs, action in zip(rng.normal(size=(5, OBS_DIM)), rng.uniform(-1, 1, (5, TASK.action_dim))):
             assert np.array_equal(picked.repair(obs, action)[0], twin.repair(obs, action)[0])
     assert isinstance(make_repairer(method, dataclasses.replace(artefacts, **{field: {"method": "none"}})), NoRepair)
-    with pytest.raises(ValueError, match=f"{method} chooses among none, mortar, {second}, not '{stranger}'"):
+    with pytest.raises(ValueError, match=f"{method} chooses among none, {', '.join(candidates)}, not '{stranger}'"):
         make_repairer(method, dataclasses.replace(artefacts, **{field: {"method": stranger}}))
     with pytest.raises(ValueError, match=f"'{method}' needs a fitted {field.replace('_', ' ')}"):
         make_repairer(method, dataclasses.replace(artefacts, **{field: None}))
