@@ -464,7 +464,7 @@ def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str
     whose candidates overlap (mortar-select-union's are mortar-select's and mortar-select-nm's)
     then share them."""
     seeds = validation_seeds(config.seed, profile.validation)
-    entries = repairer_entries()
+    entries, policy = repairer_entries(), _policy_fields(config)  # once, not per candidate
 
     def measured(candidate: dict) -> dict[str, float]:
         rows = _evaluate(job_for(candidate), [(method, s) for s in seeds], jobs, progress,
@@ -475,7 +475,7 @@ def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str
         if set(candidate) != {"method"}:
             return measured(candidate)["success_rate"]
         reads = {need: model[need] for need in entries[candidate["method"]].needs}  # models only
-        return cache.get_json("validation", {**_policy_fields(config), "spec": config.spec, "fault": fault.label(),
+        return cache.get_json("validation", {**policy, "spec": config.spec, "fault": fault.label(),
                                              "seeds": [seeds[0], len(seeds)], "method": candidate["method"],
                                              "models": reads}, lambda: measured(candidate))["success_rate"]
 
