@@ -197,14 +197,22 @@ def _cell_line(cell_id: str, finished: int, total: int, seconds: float, status: 
             f"about {left / 60:.0f} min left")
 
 
+def _wave_line(stage: str, ended: int, total: int, seconds: float) -> str:
+    """``sweep: data 2/6 jobs done; 12.3 min so far``, as each job ends and at each heartbeat:
+    the waves of a PyBullet strict sweep run for half an hour before the first cell starts."""
+    return f"sweep: {stage} {ended}/{total} jobs done; {seconds / 60:.1f} min so far"
+
+
 def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local", workers: int = 1,
           address: str | None = None, cache_dir: str | Path = DEFAULT_DIR, fresh: bool = False,
           progress: bool = False, log: Callable[[str], Any] | None = None, heartbeat: float = 0.0) -> SweepSummary:
     """Run ``configs`` on ``executor``; ``progress`` draws bars (a terminal), ``log`` takes one
-    line per finished cell with the estimated time left (a log file, where a bar shows nothing
-    until the sweep ends). ``heartbeat`` > 0: after that many seconds without a cell ending,
-    one line per running cell says how long it has run and what its own progress bar shows
-    (on the bar, or to ``log``); a pool or Ray only, for one job runs in the driver."""
+    line per finished cell with the estimated time left, and one per finished job of the waves
+    before them (a log file, where a bar shows nothing until the sweep ends). ``heartbeat`` > 0:
+    after that many seconds without a cell ending, one line per running cell says how long it
+    has run and what its own progress bar shows (on the bar, or to ``log``), and during the
+    waves a line to ``log`` says how far the wave is; a pool or Ray only, for one job runs in
+    the driver."""
     out, summary, start = Path(out), SweepSummary(), time.perf_counter()
     for config in configs:
         config.validate()
@@ -220,15 +228,21 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
         summary.seconds = time.perf_counter() - start
         return summary
     pool = make_executor(executor, workers, address)
+    beat = 0.0 if pool.in_process else heartbeat
     try:
         for stage, group in _waves(todo):
             # one worker per job: spreading a small wave's trajectories over idle workers was
             # measured slower (a pool per noise probe costs more than the probe; docs/harness.md)
             args = [(asdict(c) | {"methods": list(c.methods)}, stage, str(cache_dir), fresh) for c in group]
-            wave = pool.map_unordered(prepare_task, args)
-            for _ in tqdm(wave, total=len(args), desc=f"sweep: {stage}", unit="job", disable=not progress, leave=False):
-                pass
-        beat = 0.0 if pool.in_process else heartbeat
+            bar = tqdm(total=len(args), desc=f"sweep: {stage}", unit="job", disable=not progress, leave=False)
+            wave_start, ended = time.perf_counter(), 0
+            for outcome in pool.map_unordered(prepare_task, args, tick=beat or None):
+                if outcome is not None:  # a failed job is not told here: its cell makes it again and records why
+                    ended += 1
+                    bar.update(1)
+                if log is not None:
+                    log(_wave_line(stage, ended, len(args), time.perf_counter() - wave_start))
+            bar.close()
         args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir), e, beat) for c, e in zip(todo, earlier)]
         beats = {c.cell_id: heartbeat_path(cache_dir, c.cell_id) for c in todo}  # of the cells not ended yet
         for path in beats.values():

@@ -99,6 +99,24 @@ def test_a_pool_says_what_each_running_cell_is_doing_and_clears_its_word_after(l
     assert not list((cache / FOLDER).glob("*")), "heartbeat files left behind"
 
 
+def test_a_pool_says_how_far_each_wave_is_before_the_cells_start(local_run):
+    """The waves of a PyBullet strict sweep run for half an hour before any cell: the log must
+    say each finished job, and between them (a heartbeat) that the wave is still running."""
+    import re
+
+    _, _, _, said = local_run
+    first_cell = next(i for i, line in enumerate(said) if line.startswith(("sweep: running ", "sweep: cells ")))
+    waves = [line for line in said if re.match(r"sweep: (noise|data) ", line)]
+    assert waves and said[:first_cell] == waves, said
+    pattern = re.compile(r"sweep: (noise|data) (\d+)/1 jobs done; \d+\.\d min so far")
+    assert all(pattern.fullmatch(line) for line in waves), waves
+    stages = [pattern.fullmatch(line).groups() for line in waves]
+    assert [s for s in dict.fromkeys(stage for stage, _ in stages)] == ["noise", "data"]
+    assert ("noise", "0") in stages, "no heartbeat while the first job ran"
+    for stage in ("noise", "data"):
+        assert stages[max(i for i, (s, _) in enumerate(stages) if s == stage)] == (stage, "1")
+
+
 def test_ray_gives_the_same_cell_files_as_the_local_pool(local_run, tmp_path):
     ray = pytest.importorskip("ray")
     out, _, _, _ = local_run
@@ -130,6 +148,12 @@ def test_a_sweep_into_a_log_file_writes_a_line_per_finished_cell(local_run, tmp_
     assert len(lines) == 1
     assert lines[0].startswith(f"sweep: cells 1/1, {CONFIGS[1].cell_id} done; ")
     assert lines[0].endswith("min so far, about 0 min left")
+
+
+def test_a_wave_line_counts_its_jobs_and_minutes():
+    from mortar_bench.harness.sweep import _wave_line
+
+    assert _wave_line("data", 2, 6, 738.0) == "sweep: data 2/6 jobs done; 12.3 min so far"
 
 
 def test_the_time_left_extrapolates_the_cells_finished_so_far():
