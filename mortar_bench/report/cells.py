@@ -3,7 +3,8 @@ sections of ``results/REPORT.md``. Cells that differ only in the pipeline seed p
 episodes (same method, same spec), so a row's interval covers every seed's episodes."""
 from __future__ import annotations
 
-from collections import defaultdict
+import re
+from collections import Counter, defaultdict
 from typing import Any, Iterable
 
 import numpy as np
@@ -191,6 +192,21 @@ def comparison_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]
     return "\n".join(lines) + "\n"
 
 
+def short_cpu(cpu: str) -> str:
+    """``Intel Xeon`` for ``Intel(R) Xeon(R) Processor``: a table column has room for the make only."""
+    return " ".join(re.sub(r"\((R|TM)\)|\b(Processor|CPU)\b", " ", cpu).split()) or cpu
+
+
+def method_machine(cell: dict[str, Any], method: str) -> str:
+    """The CPU that ran ``method`` in ``cell``: the last extension that added it (a method added
+    to a replaying cell runs on the machine of that day), else the cell's own."""
+    machine = cell.get("machine", {})
+    for extension in cell.get("extensions", []):
+        if method in extension.get("methods", []) and "machine" in extension:
+            machine = extension["machine"]
+    return short_cpu(machine.get("cpu", "?"))
+
+
 def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) -> str:
     """Per-step times (µs) of policy inference, the env step and each method's repair call,
     and the repair's overhead relative to policy + step. Means over all steps, as the paper's
@@ -198,10 +214,11 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
     monitor call alone, which would hide what its optimisation costs; the median stands beside."""
     methods = [m for m in methods if m != "none"]
     header = ["backend", "task", "policy", "policy µs", "env step µs",
-              *(f"{LABELS.get(m, m)} repair µs, mean / median (overhead)" for m in methods)]
+              *(f"{LABELS.get(m, m)} repair µs, mean / median (overhead)" for m in methods), "timed on (cells)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     seen = set()
     left_out = 0
+    machines: Counter[str] = Counter()
     threaded: dict[str, bool | None] = {}  # cell id → timed with more than one thread (None: not recorded)
     for key in sorted(groups):
         backend, task, policy, spec, fault, profile = key
@@ -209,9 +226,13 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
             continue
         seen.add((backend, task, policy))
         slots = groups[key]["methods"]
+        timed_on: Counter[str] = Counter()
         for cell in groups[key]["cells"]:
-            counts = [cell["methods"][m].get("timed_threads") for m in ("none", *methods) if m in cell["methods"]]
+            shown = [m for m in ("none", *methods) if m in cell["methods"]]
+            counts = [cell["methods"][m].get("timed_threads") for m in shown]
             threaded[cell["cell_id"]] = None if None in counts else max(counts) > 1
+            timed_on.update({method_machine(cell, m) for m in shown})
+        machines.update(timed_on)
         # the statistics the row shows: Ori's policy and env step, each method's repair call
         left_out += sum(p in ("policy", "step") for p in slots["none"]["stalled_parts"])
         left_out += sum(slots[m]["stalled_parts"].count("repair") for m in methods if m in slots)
@@ -225,6 +246,7 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
                 row.append("–")
             else:
                 row.append(f"{s['repair_mean_us']:.1f} / {s['repair_median_us']:.1f} ({s['repair_mean_us'] / base:.1%})")
+        row.append(", ".join(f"{cpu} ×{n}" for cpu, n in sorted(timed_on.items())))
         lines.append("| " + " | ".join(row) + " |")
     paper = ", ".join(f"{LABELS[m]} {v} ms" for m, v in PAPER_STEP_MS.items())
     note = ""
@@ -240,5 +262,9 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
                  f"its processes' thread pools and {several} with more than one thread: in a process pool such times "
                  "can carry idle library threads spinning on the same cores (up to 12x on the policy call; "
                  "docs/harness.md, \"The committed grid\").")
+    if len(machines) > 1:
+        note += (f" The cells were timed on {len(machines)} machine types ({', '.join(sorted(machines))}): "
+                 "microseconds compare within one machine only, and a row timed on several mixes their speeds; "
+                 "the overhead, a ratio of times from the same cells, travels better.")
     return ("\n".join(lines) + f"\n\nPaper (Isaac Sim, whole control step): {paper}; MORTAR's overhead 1.3 ms (17 %)."
             f"{note}\n")

@@ -475,3 +475,27 @@ def test_the_per_step_table_says_how_many_of_its_cells_were_timed_without_one_th
         for m in c["methods"].values():
             m["timed_threads"] = 1
     assert "thread" not in timing_table(pooled(cells), ["none", "mortar"])
+
+
+def test_the_per_step_table_says_which_machines_timed_each_row():
+    """Seeds 0 and 1 made on an Intel machine, seed 2 on an AMD one, and CO(100) added to seed 1
+    on the AMD machine later: the row counts each machine once per cell it timed, and the
+    footnote warns that microseconds do not compare across machines; one machine says nothing."""
+    from mortar_bench.report.cells import pooled, short_cpu, timing_table
+
+    assert short_cpu("Intel(R) Xeon(R) Processor") == "Intel Xeon" and short_cpu("AMD EPYC") == "AMD EPYC"
+    cells = [cell("mujoco", "ball_balance", "standard", s, {"none": 10, "mortar": 12, "co100": 11}) for s in (0, 1, 2)]
+    intel, amd = {"cpu": "Intel(R) Xeon(R) Processor", "cores": 2}, {"cpu": "AMD EPYC", "cores": 2}
+    for c, machine in zip(cells, (intel, intel, amd)):
+        c["machine"] = machine
+    cells[1]["extensions"] = [{"methods": ["co100"], "machine": amd, "code_digest": "ab", "seconds": 1.0}]
+    table = timing_table(pooled(cells), ["none", "mortar", "co100"])
+    assert table.splitlines()[0].endswith("| timed on (cells) |")
+    assert table.splitlines()[2].endswith("| AMD EPYC ×2, Intel Xeon ×2 |")
+    assert "timed on 2 machine types (AMD EPYC, Intel Xeon)" in table
+    assert table.splitlines()[2].count("|") == table.splitlines()[0].count("|")
+    one = timing_table(pooled(cells), ["none", "mortar"])  # CO(100)'s machine is not this table's
+    assert "AMD EPYC ×1, Intel Xeon ×2 |" in one
+    for c in cells:
+        c["machine"], c["extensions"] = amd, []
+    assert "machine types" not in timing_table(pooled(cells), ["none", "mortar", "co100"])
