@@ -50,17 +50,18 @@ def prepare_task(config: dict[str, Any], stage: str, cache_dir: str, fresh: bool
 
 
 def cell_task(config: dict[str, Any], cache_dir: str, earlier: dict[str, Any] | None = None,
-              heartbeat: float = 0.0) -> dict[str, Any]:
+              heartbeat: float = 0.0, bars: bool = False) -> dict[str, Any]:
     """The cell's result as JSON; an unexpected error inside becomes a failed result.
     ``earlier``: its stored result, whose methods are kept if its pipeline replays;
     ``heartbeat`` > 0: the cell's progress bars go to its heartbeat file, for the driver to
-    read, written at most every ``min(heartbeat, 5)`` seconds."""
+    read, written at most every ``min(heartbeat, 5)`` seconds; ``bars``: they go to stderr
+    (a cell run in the driver, which has no heartbeats to read)."""
     cfg = _config(config)
     start = time.perf_counter()
     beat = beating(heartbeat_path(cache_dir, cfg.cell_id), min(heartbeat, 5.0)) if heartbeat > 0 else nullcontext()
     with beat:
         try:
-            result = run_cell(cfg, Cache(cache_dir), earlier=earlier, progress=heartbeat > 0)
+            result = run_cell(cfg, Cache(cache_dir), earlier=earlier, progress=heartbeat > 0 or bars)
         except Exception as err:  # noqa: BLE001 - recorded with its reason; the sweep goes on
             last = traceback.format_exception_only(type(err), err)[-1].strip()
             result = CellResult(cfg, "failed", f"{type(err).__name__} in the cell: {last}",
@@ -211,8 +212,9 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
     before them (a log file, where a bar shows nothing until the sweep ends). ``heartbeat`` > 0:
     after that many seconds without a cell ending, one line per running cell says how long it
     has run and what its own progress bar shows (on the bar, or to ``log``), and during the
-    waves a line to ``log`` says how far the wave is; a pool or Ray only, for one job runs in
-    the driver."""
+    waves a line to ``log`` says how far the wave is; a pool or Ray only: one job runs in the
+    driver, which then draws each cell's own bars on stderr (with ``progress`` or ``log``), so
+    that an hour-long cell is not silent either."""
     out, summary, start = Path(out), SweepSummary(), time.perf_counter()
     for config in configs:
         config.validate()
@@ -229,6 +231,7 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
         return summary
     pool = make_executor(executor, workers, address)
     beat = 0.0 if pool.in_process else heartbeat
+    bars = pool.in_process and (progress or log is not None)
     try:
         for stage, group in _waves(todo):
             # one worker per job: spreading a small wave's trajectories over idle workers was
@@ -243,7 +246,7 @@ def sweep(configs: Sequence[CellConfig], out: str | Path, executor: str = "local
                 if log is not None:
                     log(_wave_line(stage, ended, len(args), time.perf_counter() - wave_start))
             bar.close()
-        args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir), e, beat) for c, e in zip(todo, earlier)]
+        args = [(asdict(c) | {"methods": list(c.methods)}, str(cache_dir), e, beat, bars) for c, e in zip(todo, earlier)]
         beats = {c.cell_id: heartbeat_path(cache_dir, c.cell_id) for c in todo}  # of the cells not ended yet
         for path in beats.values():
             path.unlink(missing_ok=True)  # left by a worker that died: not this sweep's word

@@ -60,6 +60,27 @@ def test_a_sweep_asked_for_one_more_method_adds_it_to_the_finished_cells(local_r
         assert {m: cell["methods"][m] for m in before[name]["methods"]} == before[name]["methods"]
 
 
+def test_one_job_draws_its_cells_own_bars_where_the_log_goes(local_run, tmp_path, capsys):
+    """One job runs in the driver, where no heartbeat is read: the cell's own bars must reach
+    stderr (the log) when the sweep logs, or an hour-long cell says nothing until it ends; a
+    quiet sweep (a library call) stays quiet."""
+    import re
+    import shutil
+
+    out, cache, _, _ = local_run
+    more = [CellConfig(**{**c.__dict__, "methods": ("none", "safeexp", "mortar", "sham")}) for c in CONFIGS]
+    shutil.copytree(out, tmp_path / "quiet")
+    sweep(more, tmp_path / "quiet", "local", workers=1, cache_dir=cache)
+    assert "sham" not in capsys.readouterr().err
+    shutil.copytree(out, tmp_path / "logged")
+    said = []
+    sweep(more, tmp_path / "logged", "local", workers=1, cache_dir=cache, log=said.append)
+    err = capsys.readouterr().err
+    for spec in ("standard", "strict"):
+        assert re.search(rf"point_reach@mujoco scripted {spec} sham: .*\b(\d+)/\1\b", err), err
+    assert [line.split(",")[0] for line in said if line.startswith("sweep: cells")] == ["sweep: cells 1/2", "sweep: cells 2/2"]
+
+
 def test_a_failed_extension_keeps_the_finished_cell(local_run, tmp_path, monkeypatch):
     """Adding a method whose pipeline fails (a degenerate counterfactual dataset, say) must not
     destroy the cell's finished methods: the file keeps them and notes the failure; the sweep
