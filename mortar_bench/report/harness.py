@@ -13,6 +13,7 @@ from mortar_bench.io import write_atomic
 from mortar_bench.report.cells import (LABELS, POLICY_LABELS, carried_rows, comparison_table, fault_label,
                                        fault_name, method_summary, method_times, pooled, timing_table)
 from mortar_bench.report.rq1 import DIAGNOSTIC_HEADER, DIAGNOSTIC_NOTE, DiagnosticSummary, diagnostic_columns
+from mortar_bench.report.coverage import coverage_section
 from mortar_bench.report.spread import spread_section
 
 RQ2_METHODS = ("none", "safeexp", "mortar")
@@ -168,9 +169,9 @@ def cross_backend_table(groups: dict[tuple, dict], methods: list[str]) -> str:
 
 
 def aggregates(groups: dict[tuple, dict], methods: list[str]) -> str:
-    """rliable over the rows that have every method and the same number of seeds: IQM of
-    the per-seed success rates, and P(method > Ori)."""
-    rows = [g for g in groups.values() if all(m in g["methods"] for m in methods)]
+    """rliable over the rows that have every method on every seed, and the same number of seeds:
+    IQM of the per-seed success rates, and P(method > Ori)."""
+    rows = [g for g in groups.values() if all(m in c["methods"] for c in g["cells"] for m in methods)]
     if not rows:
         return "No row has every method.\n"
     seeds = min(len(g["seeds"]) for g in rows)
@@ -201,11 +202,12 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
         if "mortar" not in group["methods"]:
             continue
         ori, mortar = method_summary(group["methods"]["none"]), method_summary(group["methods"]["mortar"])
-        diag = [c["pipeline"].get("predictor", {}) for c in group["cells"]]
+        carrying = [c for c in group["cells"] if "mortar" in c["methods"]]  # a row may hold MORTAR on some seeds only
+        diag = [c["pipeline"].get("predictor", {}) for c in carrying]
         missed = float(np.nanmean([d["test_metrics"]["unsafe_predicted_safe"] for d in diag if d]))
         steps = [d["rq1"]["bim_step"]["step_to_spread"] for d in diag if d.get("rq1") and d["rq1"]["bim_step"]["unsafe_predicted_pairs"]]
         step = float(np.mean(steps)) if steps else float("nan")
-        reach = [c["methods"]["mortar"].get("repairs_reaching_threshold", float("nan")) for c in group["cells"]]
+        reach = [c["methods"]["mortar"].get("repairs_reaching_threshold", float("nan")) for c in carrying]
         reach_mean = float(np.nanmean(reach)) if np.any(np.isfinite(reach)) else float("nan")
         change = outcome(mortar)
         if change:
@@ -558,8 +560,9 @@ def write_report(folder: Path, out: Path) -> list[Path]:
         if len(fault_variants) > 2:
             sections += [f"### MORTAR variants and the sham control under {fault}",
                          comparison_table(rows, fault_variants, paper=False, rows_with=VARIANTS)]
-    sections += ["## Spread over pipeline seeds",
-                 spread_section(groups, _methods_present([c for c in cells if c["status"] == "done"], tuple(LABELS)))]
+    carried = _methods_present([c for c in cells if c["status"] == "done"], tuple(LABELS))
+    sections += ["## Spread over pipeline seeds", spread_section(groups, carried),
+                 "## Coverage: the methods each row's cells carry", coverage_section(groups, carried)]
     extensions = [(c, f) for c in cells for f in c.get("failed_extensions", [])]
     if failed or extensions:
         sections += ["## Failed cells", "\n".join(
