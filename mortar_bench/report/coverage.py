@@ -29,8 +29,7 @@ def coverage_section(groups: dict[tuple, dict[str, Any]], methods: list[str]) ->
     cells_in_all = 0
     for key in sorted(groups):
         backend, task, policy, spec, fault, _ = key
-        cells = groups[key]["cells"]
-        seeds = sorted(c["config"]["seed"] for c in cells)
+        cells, seeds = groups[key]["cells"], sorted(groups[key]["seeds"])
         cells_in_all += len(cells)
         entries = []
         for m in methods:

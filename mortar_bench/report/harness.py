@@ -12,8 +12,8 @@ from mortar_bench.harness.stats import LEVEL, aggregate, mcnemar, outcome, proba
 from mortar_bench.io import write_atomic
 from mortar_bench.report.cells import (LABELS, POLICY_LABELS, carried_rows, comparison_table, fault_label,
                                        fault_name, method_summary, method_times, pooled, timing_table)
-from mortar_bench.report.rq1 import DIAGNOSTIC_HEADER, DIAGNOSTIC_NOTE, DiagnosticSummary, diagnostic_columns
 from mortar_bench.report.coverage import coverage_section
+from mortar_bench.report.rq1 import DIAGNOSTIC_HEADER, DIAGNOSTIC_NOTE, DiagnosticSummary, diagnostic_columns
 from mortar_bench.report.spread import spread_section
 
 RQ2_METHODS = ("none", "safeexp", "mortar")
