@@ -211,7 +211,10 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
     """Per-step times (µs) of policy inference, the env step and each method's repair call,
     and the repair's overhead relative to policy + step. Means over all steps, as the paper's
     per-step times are: a repairer that optimises on a few steps only has a median of its
-    monitor call alone, which would hide what its optimisation costs; the median stands beside."""
+    monitor call alone, which would hide what its optimisation costs; the median stands beside.
+    The overhead divides a repair by the policy + step of the same method's episodes, timed in
+    the same run and cells: Ori is timed again whenever a method is added to a cell, so Ori's
+    columns may come from a later run under another load than the repair they would divide."""
     methods = [m for m in methods if m != "none"]
     header = ["backend", "task", "policy", "policy µs", "env step µs",
               *(f"{LABELS.get(m, m)} repair µs, mean / median (overhead)" for m in methods), "timed on (cells)"]
@@ -237,7 +240,6 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
         left_out += sum(p in ("policy", "step") for p in slots["none"]["stalled_parts"])
         left_out += sum(slots[m]["stalled_parts"].count("repair") for m in methods if m in slots)
         ori = method_summary(slots["none"])
-        base = ori["policy_mean_us"] + ori["step_mean_us"]
         row = [backend, task, POLICY_LABELS.get(policy, policy), f"{ori['policy_mean_us']:.0f}",
                f"{ori['step_mean_us']:.0f}"]
         for m in methods:
@@ -245,7 +247,9 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
             if s is None or not np.isfinite(s["repair_mean_us"]):
                 row.append("–")
             else:
-                row.append(f"{s['repair_mean_us']:.1f} / {s['repair_median_us']:.1f} ({s['repair_mean_us'] / base:.1%})")
+                base = s["policy_mean_us"] + s["step_mean_us"]
+                overhead = f"{s['repair_mean_us'] / base:.1%}" if np.isfinite(base) else "–"
+                row.append(f"{s['repair_mean_us']:.1f} / {s['repair_median_us']:.1f} ({overhead})")
         row.append(", ".join(f"{cpu} ×{n}" for cpu, n in sorted(timed_on.items())))
         lines.append("| " + " | ".join(row) + " |")
     paper = ", ".join(f"{LABELS[m]} {v} ms" for m, v in PAPER_STEP_MS.items())
@@ -266,5 +270,8 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
         note += (f" The cells were timed on {len(machines)} machine types ({', '.join(sorted(machines))}): "
                  "microseconds compare within one machine only, and a row timed on several mixes their speeds; "
                  "the overhead, a ratio of times from the same cells, travels better.")
+    note = (" Each overhead divides the repair by the policy + env step of the same method's episodes, timed in "
+            "the same run: Ori's columns are timed again whenever a method is added to a cell, under that run's "
+            "load." + note)
     return ("\n".join(lines) + f"\n\nPaper (Isaac Sim, whole control step): {paper}; MORTAR's overhead 1.3 ms (17 %)."
             f"{note}\n")

@@ -412,6 +412,23 @@ def test_the_per_step_times_are_means_over_all_steps_with_the_median_beside():
     assert "CO(100) repair µs, mean / median (overhead)" in table
 
 
+def test_the_overhead_divides_by_the_policy_and_step_of_the_methods_own_episodes():
+    """MORTAR was timed in a quiet run (policy 100 + step 700 µs, repair 80); Ori was timed
+    again later, when a method was added, under twice the load (200 + 1400). The overhead is
+    80 / 800 = 10 %, not 80 / 1600 = 5 %; Ori's columns still show Ori's own times."""
+    from mortar_bench.report.cells import pooled, timing_table
+
+    c = cell("mujoco", "cube_stack", "strict", 0, {"none": 10, "mortar": 12})
+    for m, (policy, step) in {"none": (200.0, 1400.0), "mortar": (100.0, 700.0)}.items():
+        c["methods"][m]["policy_time"] = {**c["methods"][m]["policy_time"], "mean_us": policy}
+        c["methods"][m]["step_time"] = {**c["methods"][m]["step_time"], "mean_us": step}
+    c["methods"]["mortar"]["repair_time"] = {**c["methods"]["mortar"]["repair_time"], "median_us": 70.0,
+                                             "mean_us": 80.0}
+    table = timing_table(pooled([c]), ["none", "mortar"])
+    assert "| mujoco | cube_stack | PPO | 200 | 1400 | 80.0 / 70.0 (10.0%) |" in table
+    assert "policy + env step of the same method's episodes" in table
+
+
 def test_a_timing_with_a_stall_the_cell_could_not_leave_out_is_left_out_of_the_means():
     """Seed 1's MORTAR was timed before the harness left stalls out and holds one step of
     half an hour (mean 56,000 µs): the row gives seed 0's 30 µs and says what it left out. A
