@@ -453,7 +453,7 @@ def validation_seeds(seed: int, episodes: int) -> list[int]:
 
 def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str, method: str,
                    candidates: tuple[dict, ...], job_for, model: dict[str, str], cache: Cache, jobs: int,
-                   progress: bool) -> dict[str, Any]:
+                   progress: bool, unavailable: dict[str, str] | None = None) -> dict[str, Any]:
     """The Artefacts field ``kind`` of ``method`` (``job_for(candidate)`` evaluates it): the
     candidate with the highest success on validation seeds (never the evaluation seeds), the
     first winning ties: mortar+'s ε and iteration count, mortar-cf+'s repair or not,
@@ -462,7 +462,10 @@ def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str
     A candidate that is a repairer (``{"method": m}``) is validated once per cell, whichever
     selector asks, since its episodes depend on m and the models m reads alone: the selectors
     whose candidates overlap (mortar-select-union's are mortar-select's and mortar-select-nm's)
-    then share them."""
+    then share them. A repairer that reads a model in ``unavailable`` (model → why it cannot be
+    fitted) stays in the list, marked with why and never chosen: the choice is among the rest,
+    and the stored list still names every candidate, so a finished cell is not tuned again."""
+    unavailable = unavailable or {}
     seeds = validation_seeds(config.seed, profile.validation)
     entries, policy = repairer_entries(), _policy_fields(config)  # once, not per candidate
 
@@ -479,14 +482,35 @@ def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str
                                              "seeds": [seeds[0], len(seeds)], "method": candidate["method"],
                                              "models": reads}, lambda: measured(candidate))["success_rate"]
 
+    def missing(candidate: dict) -> str | None:
+        needs = entries[candidate["method"]].needs if set(candidate) == {"method"} else ()
+        return next((unavailable[n] for n in needs if n in unavailable), None)
+
     def make() -> dict[str, Any]:
-        tried = [{**candidate, "success_rate": success(candidate)} for candidate in candidates]
-        best = max(tried, key=lambda t: t["success_rate"])  # max keeps the first of equals
+        tried = [{**candidate, "success_rate": None, "unavailable": missing(candidate)} if missing(candidate)
+                 else {**candidate, "success_rate": success(candidate)} for candidate in candidates]
+        best = max((t for t in tried if t["success_rate"] is not None),
+                   key=lambda t: t["success_rate"])  # max keeps the first of equals
         return {"chosen": {k: best[k] for k in candidates[0]}, "validation": tried,
                 "seeds": [seeds[0], len(seeds)]}
 
+    left_out = {"unavailable": sorted(unavailable)} if unavailable else {}  # keys made before it stay valid
     return cache.get_json(kind, {**model, "fault": fault.label(), "seeds": [seeds[0], len(seeds)],
-                                 "candidates": candidates}, make)
+                                 "candidates": candidates, **left_out}, make)
+
+
+def _unavailable_to_selectors(model: str, err: CellError, methods: tuple[str, ...]) -> str:
+    """Why ``model`` could not be fitted, when only selectors (methods tuned among repairers)
+    would read it: they then choose among their other candidates. A method that repairs with
+    the model itself cannot run without it, so the cell fails, naming what to leave out."""
+    selectors = {method for method, candidates in TUNED.values() if all(set(c) == {"method"} for c in candidates)}
+    direct = [m for m in methods if m not in selectors and model in repairer_entries()[m].needs]
+    if direct:
+        several = len(direct) > 1
+        raise CellError(f"{err}; {', '.join(direct)} {'repair' if several else 'repairs'} with it: leave "
+                        f"{'them' if several else 'it'} out of --methods to run the selectors among their other "
+                        "candidates") from None
+    return str(err)
 
 
 def run_cell(config: CellConfig, cache: Cache | None = None, jobs: int = 1, progress: bool = False,
@@ -635,10 +659,15 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     if "sign_predictor" in needs:
         sign_predictor, sign_path = predictor_for(config, profile, dataset, dataset_path, cache, progress,
                                                   "sign predictor", SIGN_FIT)
+    unavailable: dict[str, str] = {}  # a model only selectors would read, which cannot be fitted: why
     if "branch_predictor" in needs:
         branches, branches_path = branches_for(config, profile, cache, jobs, progress)
-        branch_predictor, branch_path = predictor_for(config, profile, branches, branches_path, cache, progress,
-                                                      "branch predictor")
+        try:
+            branch_predictor, branch_path = predictor_for(config, profile, branches, branches_path, cache, progress,
+                                                          "branch predictor")
+        except CellError as err:
+            unavailable["branch_predictor"] = _unavailable_to_selectors("branch_predictor", err, config.methods)
+            pipeline["unavailable"] = dict(unavailable)
     if "safety_layer" in needs:
         layer, layer_path = safety_layer_for(config, profile, dataset, dataset_path, cache)
     paths = {"predictor": str(predictor_path) if predictor_path else None,
@@ -649,14 +678,14 @@ def _run(config: CellConfig, profile: Profile, cache: Cache, jobs: int, progress
     settings: dict[str, dict[str, Any]] = {}
     for kind, (method, candidates) in TUNED.items():
         if kind in needs:
-            used = {m: models[m].name for m in repairer_entries()[method].needs if m in models}
+            used = {m: models[m].name for m in repairer_entries()[method].needs if models.get(m)}
             # the validation workers load only the models the method repairs with
             own = {**dict.fromkeys(paths), **{m: paths[m] for m in used}}
             settings[kind] = tuned_settings(
                 config, profile, fault, kind, method, candidates,
                 lambda c, kind=kind, own=own: _Evaluation(config.backend, config.task, config.policy, fault,
                                                           **own, tuned=((kind, tuple(sorted(c.items()))),)),
-                used, cache, jobs, progress)
+                used, cache, jobs, progress, unavailable)
     job = _Evaluation(config.backend, config.task, config.policy, fault, **paths,
                       tuned=tuple((kind, tuple(sorted(t["chosen"].items()))) for kind, t in settings.items()))
     original = original_episodes(config, profile, fault, cache, jobs, progress)

@@ -597,3 +597,44 @@ def test_mortar_select_union_validates_only_what_the_other_selectors_left(cells,
     twin = next(t["method"] for t in union["validation"] if t["success_rate"] == best)
     assert union["chosen"]["method"] == twin
     assert result.methods["mortar-select-union"]["robustness"] == result.methods[twin]["robustness"]
+
+
+def test_the_selectors_choose_among_the_rest_when_the_branch_predictor_cannot_be_fitted(cells, unvalidated_cache,
+                                                                                         monkeypatch):
+    """A policy that never fails without a fault leaves its counterfactual branches one class
+    (PyBullet point_reach PPO standard): mortar-select and mortar-select-union then choose among
+    their other candidates, listing mortar-cf with why it was not tried, and the finished cell
+    counts as covered; a cell that asks for mortar-cf itself fails, saying to leave it out."""
+    from mortar_bench.harness import cell as cell_module
+    from mortar_bench.harness.cell import CellError
+    from mortar_bench.harness.results import covers
+
+    why = "branch predictor: every training trajectory satisfies the strict spec: raise the noise (--noise)"
+    real = cell_module.predictor_for
+
+    def one_class(*args, **kwargs):
+        if "branch predictor" in args:
+            raise CellError(why)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cell_module, "predictor_for", one_class)
+    stored = cells[0][1][2]
+    config = CellConfig("mujoco", "point_reach", "scripted", "strict",
+                        methods=("none", "mortar", "nm100", "mortar-select", "mortar-select-union"), profile="smoke")
+    result = run_cell(config, Cache(unvalidated_cache), earlier=stored)
+    assert result.status == "done" and "branch_predictor" not in result.pipeline
+    assert result.pipeline["unavailable"] == {"branch_predictor": why}
+    for kind, method, rest in (("select_settings", "mortar-select", ["none", "mortar"]),
+                               ("union_select_settings", "mortar-select-union", ["none", "mortar", "nm100"])):
+        tried = result.pipeline[kind]["validation"]
+        assert [t["method"] for t in tried] == [c["method"] for c in cell_module.TUNED[kind][1]]
+        cf = next(t for t in tried if t["method"] == "mortar-cf")
+        assert cf == {"method": "mortar-cf", "success_rate": None, "unavailable": why}
+        best = max(t["success_rate"] for t in tried if t["method"] in rest)
+        twin = next(t["method"] for t in tried if t["method"] in rest and t["success_rate"] == best)
+        assert result.pipeline[kind]["chosen"] == {"method": twin}
+        assert result.methods[method]["robustness"] == result.methods[twin]["robustness"]
+    assert covers(read_cell(write_cell(unvalidated_cache.parent / "cells", result)), config)
+    direct = run_cell(replace(config, methods=(*config.methods, "mortar-cf")), Cache(unvalidated_cache), earlier=stored)
+    assert direct.status == "failed" and direct.reason.startswith(why)
+    assert "mortar-cf repairs with it: leave it out of --methods" in direct.reason
