@@ -212,9 +212,11 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
     and the repair's overhead relative to policy + step. Means over all steps, as the paper's
     per-step times are: a repairer that optimises on a few steps only has a median of its
     monitor call alone, which would hide what its optimisation costs; the median stands beside.
-    The overhead divides a repair by the policy + step of the same method's episodes, timed in
-    the same run and cells: Ori is timed again whenever a method is added to a cell, so Ori's
-    columns may come from a later run under another load than the repair they would divide."""
+    A method timed on one thread has its repair divided by the policy + step of its own episodes,
+    timed in the same run and cells: Ori is timed again whenever a method is added to a cell, so
+    Ori's columns may come from a later run under another load than the repair they would divide.
+    A method timed before the harness recorded its thread pools is divided by Ori's instead:
+    its own policy calls can carry a spinning library thread (docs/harness.md)."""
     methods = [m for m in methods if m != "none"]
     header = ["backend", "task", "policy", "policy µs", "env step µs",
               *(f"{LABELS.get(m, m)} repair µs, mean / median (overhead)" for m in methods), "timed on (cells)"]
@@ -223,6 +225,7 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
     left_out = 0
     machines: Counter[str] = Counter()
     threaded: dict[str, bool | None] = {}  # cell id → timed with more than one thread (None: not recorded)
+    by_ori = False  # some overhead divided by Ori's times rather than its own method's
     for key in sorted(groups):
         backend, task, policy, spec, fault, profile = key
         if (backend, task, policy) in seen:
@@ -247,7 +250,10 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
             if s is None or not np.isfinite(s["repair_mean_us"]):
                 row.append("–")
             else:
-                base = s["policy_mean_us"] + s["step_mean_us"]
+                timings = [cell["methods"][m] for cell in groups[key]["cells"] if m in cell["methods"]]
+                own = all(t.get("timed_threads") == 1 for t in timings)
+                by_ori |= not own
+                base = s["policy_mean_us"] + s["step_mean_us"] if own else ori["policy_mean_us"] + ori["step_mean_us"]
                 overhead = f"{s['repair_mean_us'] / base:.1%}" if np.isfinite(base) else "–"
                 row.append(f"{s['repair_mean_us']:.1f} / {s['repair_median_us']:.1f} ({overhead})")
         row.append(", ".join(f"{cpu} ×{n}" for cpu, n in sorted(timed_on.items())))
@@ -270,8 +276,9 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
         note += (f" The cells were timed on {len(machines)} machine types ({', '.join(sorted(machines))}): "
                  "microseconds compare within one machine only, and a row timed on several mixes their speeds; "
                  "the overhead, a ratio of times from the same cells, travels better.")
-    note = (" Each overhead divides the repair by the policy + env step of the same method's episodes, timed in "
-            "the same run: Ori's columns are timed again whenever a method is added to a cell, under that run's "
-            "load." + note)
+    note = (" Each overhead divides a method's repair by the policy + env step of its own episodes, timed in the same "
+            "run (Ori's columns are timed again whenever a method is added to a cell, under that run's load)"
+            + ("; a method whose cells were timed before the harness recorded its thread pools, by Ori's, since its "
+               "own policy calls can carry a spinning library thread." if by_ori else ".") + note)
     return ("\n".join(lines) + f"\n\nPaper (Isaac Sim, whole control step): {paper}; MORTAR's overhead 1.3 ms (17 %)."
             f"{note}\n")

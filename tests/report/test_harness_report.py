@@ -413,9 +413,11 @@ def test_the_per_step_times_are_means_over_all_steps_with_the_median_beside():
 
 
 def test_the_overhead_divides_by_the_policy_and_step_of_the_methods_own_episodes():
-    """MORTAR was timed in a quiet run (policy 100 + step 700 µs, repair 80); Ori was timed
-    again later, when a method was added, under twice the load (200 + 1400). The overhead is
-    80 / 800 = 10 %, not 80 / 1600 = 5 %; Ori's columns still show Ori's own times."""
+    """MORTAR was timed on one thread in a quiet run (policy 100 + step 700 µs, repair 80); Ori
+    was timed again later, when a method was added, under twice the load (200 + 1400). The
+    overhead is 80 / 800 = 10 %, not 80 / 1600 = 5 %; Ori's columns still show Ori's own times.
+    Timed before the thread pools were recorded, MORTAR's own policy calls may carry a spinning
+    thread, and Ori's base divides it as before (5 %)."""
     from mortar_bench.report.cells import pooled, timing_table
 
     c = cell("mujoco", "cube_stack", "strict", 0, {"none": 10, "mortar": 12})
@@ -424,9 +426,14 @@ def test_the_overhead_divides_by_the_policy_and_step_of_the_methods_own_episodes
         c["methods"][m]["step_time"] = {**c["methods"][m]["step_time"], "mean_us": step}
     c["methods"]["mortar"]["repair_time"] = {**c["methods"]["mortar"]["repair_time"], "median_us": 70.0,
                                              "mean_us": 80.0}
+    for m in c["methods"].values():
+        m["timed_threads"] = 1
     table = timing_table(pooled([c]), ["none", "mortar"])
     assert "| mujoco | cube_stack | PPO | 200 | 1400 | 80.0 / 70.0 (10.0%) |" in table
-    assert "policy + env step of the same method's episodes" in table
+    assert "policy + env step of its own episodes" in table
+    del c["methods"]["mortar"]["timed_threads"]
+    before = timing_table(pooled([c]), ["none", "mortar"])
+    assert "| 200 | 1400 | 80.0 / 70.0 (5.0%) |" in before and "recorded its thread pools, by Ori's" in before
 
 
 def test_a_timing_with_a_stall_the_cell_could_not_leave_out_is_left_out_of_the_means():
