@@ -487,7 +487,7 @@ def tuned_settings(config: CellConfig, profile: Profile, fault: Fault, kind: str
         return next((unavailable[n] for n in needs if n in unavailable), None)
 
     def make() -> dict[str, Any]:
-        tried = [{**candidate, "success_rate": None, "unavailable": missing(candidate)} if missing(candidate)
+        tried = [{**candidate, "success_rate": None, "unavailable": why} if (why := missing(candidate))
                  else {**candidate, "success_rate": success(candidate)} for candidate in candidates]
         best = max((t for t in tried if t["success_rate"] is not None),
                    key=lambda t: t["success_rate"])  # max keeps the first of equals

@@ -233,10 +233,14 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
         seen.add((backend, task, policy))
         slots = groups[key]["methods"]
         timed_on: Counter[str] = Counter()
+        one_thread = dict.fromkeys(methods, True)  # method → every cell of the row timed it on one thread
         for cell in groups[key]["cells"]:
             shown = [m for m in ("none", *methods) if m in cell["methods"]]
             counts = [cell["methods"][m].get("timed_threads") for m in shown]
             threaded[cell["cell_id"]] = None if None in counts else max(counts) > 1
+            for m, count in zip(shown, counts):
+                if m != "none":
+                    one_thread[m] &= count == 1
             timed_on.update({method_machine(cell, m) for m in shown})
         machines.update(timed_on)
         # the statistics the row shows: Ori's policy and env step, each method's repair call
@@ -250,8 +254,7 @@ def timing_table(groups: dict[tuple, dict[str, Any]], methods: Iterable[str]) ->
             if s is None or not np.isfinite(s["repair_mean_us"]):
                 row.append("–")
             else:
-                timings = [cell["methods"][m] for cell in groups[key]["cells"] if m in cell["methods"]]
-                own = all(t.get("timed_threads") == 1 for t in timings)
+                own = one_thread[m]
                 by_ori |= not own
                 base = s["policy_mean_us"] + s["step_mean_us"] if own else ori["policy_mean_us"] + ori["step_mean_us"]
                 overhead = f"{s['repair_mean_us'] / base:.1%}" if np.isfinite(base) else "–"
