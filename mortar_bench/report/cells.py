@@ -116,6 +116,12 @@ def method_summary(slot: dict[str, Any]) -> dict[str, Any]:
                for stat in ("median", "mean")}}
 
 
+def baseline_rate(slot: dict[str, Any]) -> float:
+    """Ori's success on the episodes a method ran: a row may carry the method on some of its
+    seeds only, and Ori pooled over every seed would set it beside other episodes."""
+    return float(np.mean(slot["baseline"]))
+
+
 def _over_cells(values: list[float], stat: str) -> float:
     """The median (of medians) or mean (of means) over a group's cells, those whose timing is
     left out (NaN) aside; NaN when none is left."""

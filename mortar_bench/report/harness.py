@@ -10,8 +10,8 @@ import numpy as np
 from mortar_bench.harness.results import read_cells, write_csv
 from mortar_bench.harness.stats import LEVEL, aggregate, mcnemar, outcome, probability_of_improvement
 from mortar_bench.io import write_atomic
-from mortar_bench.report.cells import (LABELS, POLICY_LABELS, carried_rows, comparison_table, fault_label,
-                                       fault_name, method_summary, method_times, pooled, timing_table)
+from mortar_bench.report.cells import (LABELS, POLICY_LABELS, baseline_rate, carried_rows, comparison_table,
+                                       fault_label, fault_name, method_summary, method_times, pooled, timing_table)
 from mortar_bench.report.coverage import coverage_section
 from mortar_bench.report.rq1 import DIAGNOSTIC_HEADER, DIAGNOSTIC_NOTE, DiagnosticSummary, diagnostic_columns
 from mortar_bench.report.spread import spread_section
@@ -201,7 +201,7 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
         group = groups[key]
         if "mortar" not in group["methods"]:
             continue
-        ori, mortar = method_summary(group["methods"]["none"]), method_summary(group["methods"]["mortar"])
+        ori, mortar = baseline_rate(group["methods"]["mortar"]), method_summary(group["methods"]["mortar"])
         carrying = [c for c in group["cells"] if "mortar" in c["methods"]]  # a row may hold MORTAR on some seeds only
         diag = [c["pipeline"].get("predictor", {}) for c in carrying]
         missed = float(np.nanmean([d["test_metrics"]["unsafe_predicted_safe"] for d in diag if d]))
@@ -212,7 +212,7 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
         change = outcome(mortar)
         if change:
             reading = "gain" if change > 0 else "loss"
-        elif ori["rate"] >= 0.95:
+        elif ori >= 0.95:
             reading = "Ori at ceiling"
         elif step < 0.05:
             reading = "no significant change; BIM step < 5 % of M's spread"
@@ -221,7 +221,7 @@ def where_and_why(groups: dict[tuple, dict]) -> str:
         else:
             reading = "no significant change"
         lines.append("| " + " | ".join([key[0], key[1], POLICY_LABELS.get(key[2], key[2]), key[3], key[4],
-                                         f"{ori['rate']:.2f}", f"{mortar['rate']:.2f}",
+                                         f"{ori:.2f}", f"{mortar['rate']:.2f}",
                                          f"+{mortar['gained']} −{mortar['lost']} ({mortar['p_value']:.2g})",
                                          f"{missed:.2f}", f"{mortar['repair_rate']:.1%}", f"{step:.3f}",
                                          f"{reach_mean:.2f}", reading]) + " |")
@@ -325,10 +325,10 @@ def _weak_summary(weak: list[dict], outcomes: list[dict[str, int]], methods: lis
 def targets(groups: dict[tuple, dict]) -> str:
     """The harness's targets, checked on the rows at hand, without the fault scenarios' tuning."""
     standard = [(k, g) for k, g in groups.items() if k[3] == "standard" and "mortar" in g["methods"]]
-    not_worse = [k for k, g in standard if method_summary(g["methods"]["mortar"])["high"] >= method_summary(g["methods"]["none"])["rate"]]
+    not_worse = [k for k, g in standard if method_summary(g["methods"]["mortar"])["high"] >= baseline_rate(g["methods"]["mortar"])]
     beats_safeexp = [k for k, g in standard if "safeexp" in g["methods"] and
                      method_summary(g["methods"]["mortar"])["rate"] > method_summary(g["methods"]["safeexp"])["rate"]]
-    hard = [(k, g) for k, g in groups.items() if "mortar" in g["methods"] and method_summary(g["methods"]["none"])["rate"] < 0.95]
+    hard = [(k, g) for k, g in groups.items() if "mortar" in g["methods"] and baseline_rate(g["methods"]["mortar"]) < 0.95]
     significant = [k for k, g in hard if outcome(method_summary(g["methods"]["mortar"])) > 0]
     lines = [f"- MORTAR's interval reaches Ori's rate on {len(not_worse)} of {len(standard)} standard-spec rows.",
              f"- MORTAR above SafeExp on {len(beats_safeexp)} of {sum('safeexp' in g['methods'] for _, g in standard)} "
