@@ -526,15 +526,15 @@ def test_the_per_step_table_says_which_machines_timed_each_row():
 
 
 def test_where_mortar_helps_sets_it_beside_ori_on_the_seeds_that_carry_it():
-    """MORTAR on seed 0 alone (Ori 14/20 there, 19/20 on seed 1): the row reads Ori 0.70 beside
-    MORTAR's 0.90, and is not called 'Ori at ceiling' from the seed MORTAR never ran; the
-    targets count the row as one where Ori < 0.95."""
+    """MORTAR on seed 0 alone, where Ori succeeds on 19 of 20 (10 of 20 on seed 1, which lacks
+    MORTAR): the row reads Ori 0.95 beside MORTAR's 0.95 and "Ori at ceiling", and the targets
+    count no row with Ori < 0.95; pooled over both seeds Ori would read 0.72 and count one."""
     from mortar_bench.report.cells import pooled
     from mortar_bench.report.harness import targets, where_and_why
 
-    groups = pooled([cell("mujoco", "peg_in_hole", "standard", 0, {"none": 14, "mortar": 18}),
-                     cell("mujoco", "peg_in_hole", "standard", 1, {"none": 19, "safeexp": 19})])
+    groups = pooled([cell("mujoco", "peg_in_hole", "standard", 0, {"none": 19, "mortar": 19}),
+                     cell("mujoco", "peg_in_hole", "standard", 1, {"none": 10, "safeexp": 10})])
     row = next(line for line in where_and_why(groups).splitlines() if line.startswith("| mujoco"))
-    assert row.split(" | ")[5:7] == ["0.70", "0.90"]
-    assert "Ori at ceiling" not in row
-    assert "Rows where Ori < 0.95: 1;" in targets(groups)
+    assert row.split(" | ")[5:7] == ["0.95", "0.95"]
+    assert row.endswith("| Ori at ceiling |")
+    assert "Rows where Ori < 0.95: 0;" in targets(groups)
