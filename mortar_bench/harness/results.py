@@ -35,9 +35,14 @@ def to_store(result: dict[str, Any], earlier: dict[str, Any] | None) -> dict[str
     adding methods to ``earlier`` (the cell's finished result) keeps ``earlier`` and notes the
     failure under ``failed_extensions``, so that adding a method can never destroy what a
     cell has; a sweep still counts it as failed and a rerun tries again. ``earlier`` comes
-    from :func:`stored`, which returns finished results only."""
-    if result["status"] == "done" or earlier is None:
+    from :func:`stored`, which returns finished results only. A run that succeeds keeps the
+    notes of earlier failures whose methods the cell still lacks: adding one method must not
+    erase why another one is missing."""
+    if earlier is None:
         return result
+    if result["status"] == "done":
+        pending = [f for f in earlier.get("failed_extensions", []) if not set(f["methods"]) <= set(result["methods"])]
+        return {**result, "failed_extensions": pending} if pending else result
     note = {"methods": [m for m in result["config"]["methods"] if m not in earlier["methods"]],
             "reason": result["reason"], **{k: result[k] for k in ("code_version", "code_digest", "machine")}}
     return {**earlier, "failed_extensions": [*earlier.get("failed_extensions", []), note]}
