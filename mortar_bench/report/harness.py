@@ -140,6 +140,8 @@ def repair_diagnostics(cells: list[dict], methods: list[str]) -> str:
             data = cell["methods"].get(m)
             if data is None or "repairs_reaching_threshold" not in data:
                 row.append("–")
+            elif not np.isfinite(data["repairs_reaching_threshold"]):  # its shares have no steps to count
+                row.append(f"{data['repair_rate']:.1%} (no step repaired)")
             else:
                 sigma = cell["pipeline"].get("sigma")
                 shift = (f", {data['mean_action_shift'] / sigma:.1f}σ"

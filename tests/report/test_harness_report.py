@@ -474,6 +474,16 @@ def test_the_repair_diagnostics_give_the_action_shift_in_units_of_the_datasets_n
     assert rows[1].endswith("| 10.0% (0.25, +0.0123, 1.5σ) |")
 
 
+def test_the_repair_diagnostics_say_so_where_no_step_was_repaired():
+    from mortar_bench.report.harness import repair_diagnostics
+
+    idle = cell("mujoco", "ball_catch", "standard", 0, {"none": 10, "mortar": 10})
+    idle["methods"]["mortar"].update(repair_rate=0.0, repairs_reaching_threshold=float("nan"),
+                                     mean_predicted_gain=float("nan"), mean_action_shift=float("nan"))
+    row = repair_diagnostics([idle], ["mortar"]).splitlines()[2]
+    assert row.endswith("| 0.0% (no step repaired) |") and "nan" not in row
+
+
 def test_cells_csv_carries_each_methods_action_shift_and_leaves_it_blank_where_the_cell_predates_it():
     from mortar_bench.harness.results import csv_rows
 
